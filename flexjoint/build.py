@@ -1,0 +1,325 @@
+"""``flexjoint build``: bundle the cores into FMI 2.0 co-simulation FMUs with pythonfmu.
+
+Each FMU carries its own copy of the code under a package name unique to the model and
+to the content (``<Model>_<hash>``), so two FMUs, or two builds of one FMU, never share a
+Python module in one process (pythonfmu imports by module name).  pythonfmu's own
+``modelDescription.xml`` has no units and no ``InitialUnknowns``; :func:`complete_model_description`
+adds units with their SI base units, ``InitialUnknowns`` and the default experiment, so
+that ``fmpy validate`` reports nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import zipfile
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from .errors import UserError
+from .params import ParameterSet, check_parameter_table, load_parameter_file
+
+__all__ = [
+    "FMU_DIR",
+    "ROOT",
+    "SPEC_FACTORIES",
+    "FmuSpec",
+    "build_all",
+    "build_fmu",
+    "bundle_name_in",
+    "complete_model_description",
+    "ensure_built",
+    "is_current",
+    "source_digest",
+    "specs",
+]
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_DIR = Path("fmus")
+"""Where FMUs are written by default: ``fmus/`` in the current directory."""
+SHELL = Path(__file__).with_name("fmi_shell.py")
+
+DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.005"}
+
+# Unit name -> exponents of the SI base units (FMI 2.0 BaseUnit attributes).
+UNITS: dict[str, dict[str, str]] = {
+    "1": {},
+    "s": {"s": "1"},
+    "rad": {"rad": "1"},
+    "rad/s": {"rad": "1", "s": "-1"},
+    "A": {"A": "1"},
+    "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"},
+    "Ohm": {"kg": "1", "m": "2", "s": "-3", "A": "-2"},
+    "H": {"kg": "1", "m": "2", "s": "-2", "A": "-2"},
+    "N.m": {"kg": "1", "m": "2", "s": "-2"},
+    "kg.m2": {"kg": "1", "m": "2"},
+    "N.m/rad": {"kg": "1", "m": "2", "s": "-2", "rad": "-1"},
+    "N.m.s/rad": {"kg": "1", "m": "2", "s": "-1", "rad": "-1"},
+    "N.m/A": {"kg": "1", "m": "2", "s": "-2", "A": "-1"},
+    "V.s/rad": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
+    "V/(rad/s)": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
+    "V/rad": {"kg": "1", "m": "2", "s": "-3", "A": "-1", "rad": "-1"},
+    "V.s2/rad": {"kg": "1", "m": "2", "s": "-1", "A": "-1", "rad": "-1"},
+    "rad/s2": {"rad": "1", "s": "-2"},
+}
+
+Table = tuple[tuple[str, str, str, str, str], ...]
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """What goes into one FMU.
+
+    Attributes
+    ----------
+    model_name : str
+        The FMU's model name and identifier.
+    packages : tuple of str
+        Core packages (folders at the repository root) bundled into the FMU.
+    slave : str
+        ``package.module`` of the slave class inside the bundle.
+    variables : tuple
+        The variable table ``(name, causality, variability, unit, description)``.
+    defaults : dict
+        Parameter defaults, by name.
+    validate : callable, optional
+        Physical checks of a merged parameter set (returns problems).
+    """
+
+    model_name: str
+    packages: tuple[str, ...]
+    slave: str
+    variables: Table
+    defaults: dict[str, float]
+    validate: Callable[[dict[str, float]], list[str]] | None = None
+    data_suffixes: tuple[str, ...] = field(default=(".py", ".txt"))
+
+    def parameter_names(self) -> list[str]:
+        """The names of the FMU's parameters, in table order."""
+        return [row[0] for row in self.variables if row[1] == "parameter"]
+
+
+def _plant_spec() -> FmuSpec:
+    from plant_src import parameters, variables
+
+    return FmuSpec(variables.MODEL_NAME, ("plant_src",), "plant_src.fmu_slave",
+                   variables.VARIABLES, variables.START_VALUES, parameters.validate)
+
+
+SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {"FlexibleJointPlant": _plant_spec}
+"""Every FMU that ``flexjoint build`` makes, by model name."""
+
+
+def specs() -> dict[str, FmuSpec]:
+    """Return the spec of every FMU, by model name."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    return {name: factory() for name, factory in SPEC_FACTORIES.items()}
+
+
+
+
+
+def _source_files(spec: FmuSpec) -> list[Path]:
+    files = [SHELL]
+    for package in spec.packages:
+        files += sorted(p for p in (ROOT / package).iterdir()
+                        if p.is_file() and p.suffix in spec.data_suffixes)
+    return files
+
+
+def source_digest(spec: FmuSpec, start_values: Mapping[str, float]) -> str:
+    """A short hash of everything that goes into the FMU: code, data and start values."""
+    digest = hashlib.sha256()
+    for path in _source_files(spec):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    digest.update(json.dumps(dict(start_values), sort_keys=True).encode())
+    return digest.hexdigest()[:10]
+
+
+def _stage_bundle(spec: FmuSpec, staging: Path, bundle: str, starts: dict[str, float]) -> Path:
+    """Write the bundle package and the pythonfmu entry script; return the entry script."""
+    package = staging / bundle
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text(
+        f'"""Code of the FMU {spec.model_name}, bundled by flexjoint build."""\n'
+        "import os\nimport sys\n\n"
+        "# numpy's OpenBLAS threads crash a C host at exit (DESIGN.md, known traps)\n"
+        "if 'numpy' not in sys.modules:\n"
+        "    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')\n"
+    )
+    shutil.copy2(SHELL, package / SHELL.name)
+    for core in spec.packages:
+        (package / core).mkdir()
+        for path in _source_files(spec)[1:]:
+            if path.parent.name == core:
+                shutil.copy2(path, package / core / path.name)
+    (package / "start_values.json").write_text(json.dumps({spec.model_name: starts}, indent=1))
+    (package / "requirements.txt").write_text("numpy\n")
+    module, class_name = spec.slave, spec.model_name
+    entry = staging / f"{bundle}_fmu.py"
+    entry.write_text(
+        f'"""pythonfmu entry point of the FMU {spec.model_name} (written by flexjoint build)."""\n'
+        "import ctypes as _ctypes\n\n"
+        "# pythonfmu 0.7 runs this file at every fmi2Instantiate with this module's namespace as\n"
+        "# globals and then releases a reference to that namespace that it never took; without\n"
+        "# this matching reference the namespace is freed and the next instance crashes.\n"
+        "_ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))\n"
+        f"from {bundle}.{module} import {class_name}  # noqa: E402, F401\n"
+    )
+    return entry
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path = FMU_DIR,
+              start_values: Mapping[str, float] | None = None) -> Path:
+    """Build ``out_dir/<model>.fmu`` with the given parameter start values baked in.
+
+    The file appears atomically: a failed build leaves the previous FMU in place.
+    """
+    from pythonfmu import FmuBuilder
+
+    starts = {**spec.defaults, **(start_values or {})}
+    bundle = f"{spec.model_name}_{source_digest(spec, starts)}"
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{spec.model_name}.fmu"
+    with tempfile.TemporaryDirectory(prefix="flexjoint_build_") as tmp:
+        staging = Path(tmp) / "src"
+        entry = _stage_bundle(spec, staging, bundle, starts)
+        raw = FmuBuilder.build_FMU(entry, dest=Path(tmp) / "raw.fmu",
+                                   project_files=[staging / bundle],
+                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        _forget_modules(bundle)
+        partial = out_dir / f".{spec.model_name}.fmu.partial"
+        _rewrite_archive(Path(raw), partial, spec.variables)
+        os.replace(partial, target)
+    return target
+
+
+def _forget_modules(bundle: str) -> None:
+    """Drop the bundle's modules that pythonfmu imported into this process while building."""
+    for name in [m for m in sys.modules if m == bundle or m.startswith(bundle + ".")
+                 or m == f"{bundle}_fmu"]:
+        del sys.modules[name]
+
+
+def _rewrite_archive(raw: Path, target: Path, variables: Table) -> None:
+    with zipfile.ZipFile(raw) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = complete_model_description(data, variables)
+            dst.writestr(info.filename, data)
+
+
+def complete_model_description(xml: bytes, variables: Table) -> bytes:
+    """Add units, unit definitions, ``InitialUnknowns`` and the default experiment."""
+    root = ET.fromstring(xml)
+    units = {row[0]: row[3] for row in variables}
+    model_variables = root.find("ModelVariables")
+    outputs = []
+    for index, scalar in enumerate(model_variables.findall("ScalarVariable"), start=1):
+        real = scalar.find("Real")
+        unit = units.get(scalar.get("name"))
+        if real is not None and unit:
+            real.set("unit", unit)
+        if scalar.get("causality") == "output":
+            outputs.append(index)
+    _insert_after(root, "CoSimulation", _unit_definitions(sorted(set(units.values()))))
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    _insert_before(root, "ModelVariables", ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    structure = root.find("ModelStructure")
+    for old in structure.findall("InitialUnknowns"):
+        structure.remove(old)
+    if outputs:
+        initial = ET.SubElement(structure, "InitialUnknowns")
+        for index in outputs:
+            ET.SubElement(initial, "Unknown", {"index": str(index), "dependencies": ""})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _unit_definitions(names: Iterable[str]) -> ET.Element:
+    element = ET.Element("UnitDefinitions")
+    for name in names:
+        if name not in UNITS:
+            raise ValueError(f"unit '{name}' has no SI definition in flexjoint.build.UNITS")
+        unit = ET.SubElement(element, "Unit", {"name": name})
+        ET.SubElement(unit, "BaseUnit", UNITS[name])
+    return element
+
+
+def _insert_after(root: ET.Element, tag: str, element: ET.Element) -> None:
+    children = list(root)
+    position = next(i for i, child in enumerate(children) if child.tag == tag)
+    root.insert(position + 1, element)
+
+
+def _insert_before(root: ET.Element, tag: str, element: ET.Element) -> None:
+    children = list(root)
+    position = next(i for i, child in enumerate(children) if child.tag == tag)
+    root.insert(position, element)
+
+
+def baked_values(parameter_file: Path | None) -> ParameterSet:
+    """Read and check a ``--params`` file against every FMU's parameters."""
+    if parameter_file is None:
+        return {}
+    tables = load_parameter_file(parameter_file)
+    all_specs = specs()
+    result: ParameterSet = {}
+    for model_name, table in tables.items():
+        spec = all_specs.get(model_name)
+        if spec is None:
+            raise UserError(f"{parameter_file}: [{model_name}]: no FMU of that name "
+                            f"(known: {', '.join(all_specs)})")
+        known = {name: spec.defaults[name] for name in spec.parameter_names()}
+        result[model_name] = check_parameter_table(
+            str(parameter_file), model_name, table, known, spec.validate)
+    return result
+
+
+def bundle_name_in(fmu_path: Path) -> str | None:
+    """The bundle package name inside a built FMU (it carries the source digest), or None."""
+    try:
+        with zipfile.ZipFile(fmu_path) as archive:
+            module = archive.read("resources/slavemodule.txt").decode().strip()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+    return module.removesuffix("_fmu")
+
+
+def is_current(spec: FmuSpec, fmu_path: Path, start_values: Mapping[str, float] | None = None
+               ) -> bool:
+    """True when ``fmu_path`` was built from the present sources with these start values."""
+    starts = {**spec.defaults, **(start_values or {})}
+    return bundle_name_in(fmu_path) == f"{spec.model_name}_{source_digest(spec, starts)}"
+
+
+def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -> dict[str, Path]:
+    """Build the FMUs (with their default parameters) that are missing or outdated."""
+    all_specs = specs()
+    paths = {}
+    for name in models or all_specs:
+        path = Path(out_dir) / f"{name}.fmu"
+        if not is_current(all_specs[name], path):
+            build_fmu(all_specs[name], out_dir)
+        paths[name] = path
+    return paths
+
+
+def build_all(out_dir: Path = FMU_DIR, parameter_file: Path | None = None,
+              models: Iterable[str] | None = None) -> list[Path]:
+    """Build every FMU (or the named ones) into ``out_dir``; return their paths."""
+    baked = baked_values(parameter_file)
+    all_specs = specs()
+    chosen = list(models) if models else list(all_specs)
+    return [build_fmu(all_specs[name], out_dir, baked.get(name)) for name in chosen]

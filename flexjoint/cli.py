@@ -1,0 +1,98 @@
+"""The ``flexjoint`` command: one parser, one subcommand per library function.
+
+Bad input (a missing file, an unknown key, an impossible value) is answered with a one-line
+message naming the file and key, and exit status 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from .errors import UserError
+
+__all__ = ["build_parser", "main"]
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from .build import build_all, specs
+    from .progress import Progress
+
+    models = args.only or list(specs())
+    with Progress(len(models), "build") as progress:
+        for model in models:
+            path = build_all(args.output_dir, args.params, [model])[0]
+            progress.advance(f"{path}")
+    return 0
+
+
+def _cmd_step_response(args: argparse.Namespace) -> int:
+    from .build import ensure_built
+    from .step_response import format_table, plant_step_response
+
+    fmu = ensure_built(args.fmu_dir, ["FlexibleJointPlant"])["FlexibleJointPlant"]
+    result = plant_step_response(fmu, voltage=args.voltage, stop_time=args.stop_time,
+                                 step_size=args.step_size)
+    print(format_table(result, every=args.print_interval))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the ``flexjoint`` command."""
+    parser = argparse.ArgumentParser(
+        prog="flexjoint",
+        description="Flexible-joint robot plant and fuzzy PID as FMI 2.0 FMUs (pythonfmu), "
+                    "with an fmpy master.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    build = sub.add_parser("build", help="build the FMUs into fmus/",
+                           description="Build every FMU (or those named by --only).")
+    build.add_argument("-o", "--output-dir", type=Path, default=Path("fmus"),
+                       help="folder for the FMUs (default: fmus)")
+    build.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+                       help="parameter file whose values become the FMUs' start values")
+    build.add_argument("--only", nargs="+", metavar="MODEL", choices=_model_names(),
+                       help="build only these FMUs")
+    build.set_defaults(func=_cmd_build)
+
+    step = sub.add_parser("step-response", help="open-loop voltage step of the plant FMU",
+                          description="Run the plant FMU alone with a constant armature "
+                                      "voltage (the paper's 22 V identification test) and "
+                                      "print the speeds of both joints.")
+    step.add_argument("--voltage", type=float, default=22.0, help="armature voltage, V")
+    step.add_argument("--stop-time", type=float, default=10.0, help="s (default 10)")
+    step.add_argument("--step-size", type=float, default=0.005, help="s (default 0.005)")
+    step.add_argument("--print-interval", type=float, default=0.5,
+                      help="time between printed rows, s (default 0.5)")
+    step.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
+                      help="where the FMUs are (built when missing or outdated)")
+    step.set_defaults(func=_cmd_step_response)
+    return parser
+
+
+def _model_names() -> list[str]:
+    from .build import SPEC_FACTORIES
+
+    return list(SPEC_FACTORIES)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status (2 for bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except UserError as exc:
+        print(f"flexjoint {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"flexjoint {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,246 @@
+"""The FMI side of every flexjoint FMU, written once: a pythonfmu slave driven by a variable table.
+
+An FMU model subclasses :class:`TableSlave`, gives its table of variables (name,
+causality, variability, unit, description) and four small hooks: ``_check_parameters``,
+``_start``, ``_advance`` and the pair ``_internal_state``/``_load_internal_state``.  This
+class does the rest: registration, start values (baked in by ``flexjoint build``),
+argument and state checks, the FMU state, and the logging.
+
+Why so defensive: pythonfmu 0.7 turns any Python exception escaping a slave method into
+``fmi2Fatal`` and releases its Python instance while still holding a pointer to it, after
+which the host crashes at random (DESIGN.md, known traps).  So no exception leaves this
+class.  A refusal is logged with ``fmi2Error`` status and, where pythonfmu lets a return
+value through (``fmi2DoStep``), returned as ``fmi2Discard``; calls whose return value
+pythonfmu ignores (``fmi2ExitInitializationMode``, ``fmi2SetReal``) log the reason and
+leave the instance refusing every later step.
+
+This module is bundled into each FMU (as ``<bundle>/fmi_shell.py``) and runs with only the
+standard library, numpy and pythonfmu.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import traceback
+from abc import abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+__all__ = ["START_VALUES_FILE", "TableSlave"]
+
+START_VALUES_FILE = "start_values.json"
+"""Parameter start values baked in by ``flexjoint build``, beside this module in the FMU."""
+
+_CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+}
+_VARIABILITY = {
+    "continuous": Fmi2Variability.continuous,
+    "discrete": Fmi2Variability.discrete,
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+}
+
+
+def _baked_start_values(model_name: str) -> dict[str, float]:
+    path = Path(__file__).with_name(START_VALUES_FILE)
+    if not path.exists():
+        return {}
+    return dict(json.loads(path.read_text()).get(model_name, {}))
+
+
+class TableSlave(Fmi2Slave):
+    """Base of the flexjoint FMUs: variables from ``VARIABLES``, every call guarded.
+
+    Subclasses set ``VARIABLES`` (tuples ``(name, causality, variability, unit,
+    description)``), ``DEFAULTS`` (start values by name) and implement the hooks.
+    """
+
+    VARIABLES: ClassVar[tuple[tuple[str, str, str, str, str], ...]] = ()
+    DEFAULTS: ClassVar[dict[str, float]] = {}
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Register the table's variables with their (baked) start values."""
+        super().__init__(**kwargs)
+        starts = dict(self.DEFAULTS)
+        starts.update(_baked_start_values(type(self).__name__))
+        self._by_ref: dict[int, tuple[str, str, str]] = {}
+        for name, causality, variability, _unit, description in self.VARIABLES:
+            setattr(self, name, float(starts.get(name, 0.0)))
+            self.register_variable(Real(
+                name, causality=_CAUSALITY[causality], variability=_VARIABILITY[variability],
+                description=description,
+            ))
+            self._by_ref[len(self._by_ref)] = (name, causality, variability)
+        self._phase = "instantiated"  # -> initialization -> stepping -> terminated
+        self._refusal = ""
+        self._time = 0.0
+
+    # --- lifecycle ---------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        """Record the start time of the experiment."""
+        self._guard(self._setup, start_time)
+
+    def _setup(self, start_time: float) -> None:
+        self._time = float(start_time) if math.isfinite(start_time) else 0.0
+
+    def enter_initialization_mode(self) -> None:
+        """Enter initialization: parameters and inputs may still be set."""
+        self._phase = "initialization"
+
+    def exit_initialization_mode(self) -> None:
+        """Check the parameters and start the model; log every problem as an error."""
+        self._guard(self._exit_initialization)
+
+    def _exit_initialization(self) -> None:
+        problems = self._check_parameters()
+        self._phase = "stepping"
+        if problems:
+            self._refuse("impossible parameters: " + "; ".join(problems))
+            return
+        self._start()
+
+    def terminate(self) -> None:
+        """End the simulation; further steps are refused."""
+        self._phase = "terminated"
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """Advance by ``step_size``; False (fmi2Discard) with a logged reason when refused."""
+        result = self._guard(self._checked_step, current_time, step_size)
+        return bool(result)
+
+    def _checked_step(self, current_time: float, step_size: float) -> bool:
+        reason = self._step_problem(current_time, step_size)
+        if reason:
+            self._log_error(f"doStep refused: {reason}")
+            return False
+        self._advance(current_time, step_size)
+        self._time = current_time + step_size
+        return True
+
+    def _step_problem(self, current_time: float, step_size: float) -> str:
+        if self._refusal:
+            return self._refusal
+        if self._phase != "stepping":
+            return f"doStep called in state '{self._phase}' (initialize the FMU first)"
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            return f"step size {step_size!r} must be finite and > 0"
+        if not math.isfinite(current_time):
+            return f"current time {current_time!r} is not finite"
+        if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
+            return f"current time {current_time!r} does not match the FMU's time {self._time!r}"
+        bad = [f"{n} = {getattr(self, n)!r}" for n, c, _, _, _ in self.VARIABLES
+               if c == "input" and not math.isfinite(getattr(self, n))]
+        if bad:
+            return "non-finite input " + ", ".join(bad)
+        return ""
+
+    # --- values ------------------------------------------------------------------------
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """Set variables; unknown references and late parameter changes are logged and ignored."""
+        self._guard(self._set_real, vrs, values)
+
+    def _set_real(self, vrs: list[int], values: list[float]) -> None:
+        for vr, value in zip(vrs, values):
+            entry = self._by_ref.get(vr)
+            if entry is None:
+                self._log_error(f"setReal: unknown value reference {vr}")
+            elif entry[1] == "output":
+                self._log_error(f"setReal: '{entry[0]}' is an output and cannot be set")
+            elif entry[2] == "fixed" and self._phase not in ("instantiated", "initialization"):
+                self._log_error(f"setReal: fixed parameter '{entry[0]}' cannot change after "
+                                "initialization (set it before fmi2ExitInitializationMode)")
+            else:
+                setattr(self, entry[0], float(value))
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """Get variables; an unknown reference is logged and read as NaN."""
+        values = self._guard(self._get_real, vrs)
+        return values if values is not None else [math.nan] * len(vrs)
+
+    def _get_real(self, vrs: list[int]) -> list[float]:
+        values = []
+        for vr in vrs:
+            entry = self._by_ref.get(vr)
+            if entry is None:
+                self._log_error(f"getReal: unknown value reference {vr}")
+                values.append(math.nan)
+            else:
+                values.append(float(getattr(self, entry[0])))
+        return values
+
+    # --- FMU state -----------------------------------------------------------------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = self._guard(self._capture_state)
+        return state if state is not None else {}
+
+    def _capture_state(self) -> dict[str, Any]:
+        return {
+            "values": [getattr(self, name) for name, *_ in self.VARIABLES],
+            "internal": self._internal_state() if self._running() else [],
+            "phase": self._phase, "refusal": self._refusal, "time": self._time,
+        }
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        self._guard(self._restore_state, state)
+
+    def _restore_state(self, state: dict[str, Any]) -> None:
+        if not state or len(state.get("values", ())) != len(self.VARIABLES):
+            self._log_error("setFMUstate: the state does not belong to this model")
+            return
+        for (name, *_), value in zip(self.VARIABLES, state["values"]):
+            setattr(self, name, float(value))
+        self._phase, self._refusal, self._time = state["phase"], state["refusal"], state["time"]
+        if self._running():
+            self._start()
+            self._load_internal_state(list(state["internal"]))
+
+    # --- helpers -------------------------------------------------------------------------
+    def parameter_values(self) -> dict[str, float]:
+        """Return the current values of all parameters, by name."""
+        return {n: getattr(self, n) for n, c, *_ in self.VARIABLES if c == "parameter"}
+
+    def _running(self) -> bool:
+        return self._phase == "stepping" and not self._refusal
+
+    def _refuse(self, reason: str) -> None:
+        self._refusal = reason
+        self._log_error(reason)
+
+    def _log_error(self, message: str) -> None:
+        self.log(f"{type(self).__name__} '{self.instance_name}': {message}", Fmi2Status.error)
+
+    def _guard(self, method: Any, *args: Any) -> Any:
+        """Run ``method``; an unexpected exception refuses the instance instead of escaping."""
+        try:
+            return method(*args)
+        except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
+            detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+            self._refuse(f"internal error in {getattr(method, '__name__', method)}: {detail}")
+            return None
+
+    # --- hooks for the model -------------------------------------------------------------
+    def _check_parameters(self) -> list[str]:
+        """Return every problem with the current parameter values (empty when fine)."""
+        return []
+
+    def _start(self) -> None:
+        """Build the model from the parameters and put it at its initial state."""
+
+    @abstractmethod
+    def _advance(self, current_time: float, step_size: float) -> None:
+        """Advance the model by one communication step and store its outputs."""
+
+    def _internal_state(self) -> list[float]:
+        """Return the state that is not in the registered variables, as floats."""
+        return []
+
+    def _load_internal_state(self, values: list[float]) -> None:
+        """Restore what :meth:`_internal_state` returned."""

@@ -1,0 +1,102 @@
+"""Parameter files: TOML with one table per FMU model name (DESIGN.md).
+
+Example::
+
+    [FlexibleJointPlant]
+    K = 0.00183
+    f1 = 0.16813
+
+    [FuzzyPID]
+    Kp0 = 0.5
+
+The build, the scenarios, the identification's output and the tuner's output all use this
+one format.  Tables of other names (such as a ``[fit]`` report) are ignored by the loader.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+from .errors import UserError
+
+__all__ = ["ParameterSet", "check_parameter_table", "format_toml", "load_parameter_file"]
+
+ParameterSet = dict[str, dict[str, float]]
+"""Model name -> parameter name -> value (SI)."""
+
+
+def load_parameter_file(path: str | Path) -> ParameterSet:
+    """Read a parameter file; raise :class:`UserError` naming the file when it cannot be read."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{path}: no such parameter file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: cannot read the parameter file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML ({exc})") from None
+    return {name: table for name, table in data.items() if isinstance(table, dict)}
+
+
+def check_parameter_table(
+    source: str,
+    model_name: str,
+    table: Mapping[str, object],
+    known: Mapping[str, float],
+    validate: Callable[[dict[str, float]], list[str]] | None = None,
+) -> dict[str, float]:
+    """Check one model's table against its known parameters; return the values as floats.
+
+    Parameters
+    ----------
+    source : str
+        The file name, for messages.
+    model_name : str
+        The table's name (an FMU model name).
+    table : mapping
+        Parameter name to value as read.
+    known : mapping
+        The model's parameters and their defaults.
+    validate : callable, optional
+        Physical checks on the merged parameter set, returning a list of problems.
+
+    Raises
+    ------
+    UserError
+        Naming the file, the key ``[model].name`` and what is wrong.
+    """
+    values: dict[str, float] = {}
+    for key, value in table.items():
+        where = f"{source}: [{model_name}].{key}"
+        if key not in known:
+            raise UserError(f"{where}: unknown parameter (known: {', '.join(sorted(known))})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserError(f"{where}: {value!r} is not a number")
+        if not math.isfinite(value):
+            raise UserError(f"{where}: {value!r} is not finite")
+        values[key] = float(value)
+    if validate is not None:
+        merged = {**known, **values}
+        for problem in validate(merged):
+            key = problem.split(" ", 1)[0]
+            raise UserError(f"{source}: [{model_name}].{key}: {problem}")
+    return values
+
+
+def format_toml(tables: Mapping[str, Mapping[str, object]], header: str = "") -> str:
+    """Write tables of numbers and strings as TOML text (the subset this project uses)."""
+    lines = [f"# {line}" for line in header.splitlines()]
+    for name, table in tables.items():
+        lines.append(f"\n[{name}]")
+        for key, value in table.items():
+            if isinstance(value, str):
+                lines.append(f"{key} = {value!r}".replace("'", '"'))
+            elif isinstance(value, bool):
+                lines.append(f"{key} = {str(value).lower()}")
+            else:
+                lines.append(f"{key} = {float(value)!r}")
+    return "\n".join(lines).lstrip("\n") + "\n"

@@ -1,0 +1,306 @@
+"""Equations and integrator of the flexible-joint plant (the paper's eqs. 1-10).
+
+State ``x = [theta1, omega1, theta2, omega2, i_d]`` (eq. 10), SI units.  Joint I is
+written on the joint side of the reducer (``omega0 = i_m * omega1``, eq. 3):
+
+* eq. (1):  ``J = J1 / i_m**2 + J0 + Jr``, the inertia seen by the motor shaft;
+* eq. (4):  ``L di/dt = e_a - R i - Ke i_m omega1``;
+* eqs. (5)-(8): ``J i_m**2 domega1/dt = Km i_m i - K (theta1 - theta2) - C1 omega1 + F1``;
+* eq. (9):  ``J2 domega2/dt = K (theta1 - theta2) - C2 omega2 + tau_d2 + F2``.
+
+Deviation from the paper, on purpose (DESIGN.md): eq. (8) and matrix A write the viscous
+term of joint I as ``C1 omega1 / (J i_m)``; substituting eq. (7) into eq. (5) gives
+``C1 omega1 / (J i_m**2)``, which is dimensionally consistent and used here.
+
+``F1``, ``F2`` are Coulomb friction with stiction (the paper's ``f1``, ``f2``): ``-f sign(omega)``
+while a joint slides; while it sticks the friction balances the applied torque up to ``f``.
+With ``f1 = f2 = 0`` the plant is exactly the linear system of eq. (10).
+
+Integration is exact: over an interval where the inputs are held (zero-order hold) and no
+joint changes its friction mode, the solution is ``x(t) = Phi(t) x0 + Gamma(t) u`` with
+``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] t)``, cached per (stuck pattern, step size).
+Mode changes (a joint stopping, breaking away or reversing) are located inside the step by
+bisection on the exact solution, so the trajectory does not depend on the communication step.
+
+Only numpy is used: this module runs inside the plant FMU.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .expm import expm
+from .parameters import DEFAULTS
+
+__all__ = [
+    "STATE_NAMES",
+    "PlantIntegrator",
+    "PlantModel",
+    "build_model",
+    "state_derivative",
+]
+
+STATE_NAMES = ("theta1", "omega1", "theta2", "omega2", "i_d")
+_OMEGA = (1, 3)  # index of omega1, omega2 in x
+_THETA = (0, 2)
+_MAX_EVENTS_PER_STEP = 32  # bounds the work of a step; real runs see a handful per run
+_SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
+_BISECTIONS = 60  # halvings of the event bracket (to below 1e-15 of the step)
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """The plant's matrices and friction data, derived once from its parameters.
+
+    Attributes
+    ----------
+    params : dict
+        The parameters (SI), defaults filled in.
+    a : ndarray (5, 5)
+        State matrix of eq. (10), C1 term as ``-C1 / (J i_m**2)``.
+    b : ndarray (5, 4)
+        Input matrix for ``u = [e_a, tau_d2, F1, F2]`` (F: signed friction torques).
+    torque : ndarray (2, 5)
+        Rows giving the non-friction torque on each joint, ``torque @ x`` (+ tau_d2 on joint II).
+    friction : tuple of float
+        ``(f1, f2)``.
+    """
+
+    params: dict[str, float]
+    a: np.ndarray
+    b: np.ndarray
+    torque: np.ndarray
+    friction: tuple[float, float]
+
+
+def build_model(params: Mapping[str, float] | None = None) -> PlantModel:
+    """Derive the matrices of eq. (10) from plant parameters (defaults for missing ones).
+
+    The caller checks the values first (``parameters.validate``); this function assumes
+    a physical parameter set.
+    """
+    p = {name: par.value for name, par in DEFAULTS.items()}
+    p.update(params or {})
+    i_m, k = p["i_m"], p["K"]
+    j_motor = p["J1"] / i_m**2 + p["J0"] + p["Jr"]  # eq. (1)
+    j_joint1 = j_motor * i_m**2  # joint I inertia seen on the joint side of the reducer
+    j2, ell = p["J2"], p["L"]
+    a = np.array([
+        [0.0, 1.0, 0.0, 0.0, 0.0],
+        [-k / j_joint1, -p["C1"] / j_joint1, k / j_joint1, 0.0, p["Km"] * i_m / j_joint1],
+        [0.0, 0.0, 0.0, 1.0, 0.0],
+        [k / j2, 0.0, -k / j2, -p["C2"] / j2, 0.0],
+        [0.0, -p["Ke"] * i_m / ell, 0.0, 0.0, -p["R"] / ell],
+    ])  # eqs. (4), (8) with the C1 correction, (9)
+    b = np.zeros((5, 4))
+    b[4, 0] = 1.0 / ell  # e_a, eq. (4)
+    b[3, 1] = 1.0 / j2  # tau_d2, eq. (9)
+    b[1, 2] = 1.0 / j_joint1  # F1, eq. (8)
+    b[3, 3] = 1.0 / j2  # F2, eq. (9)
+    torque = np.array([
+        [-k, -p["C1"], k, 0.0, p["Km"] * i_m],  # joint I: drive - spring - viscous, eqs. (6)-(7)
+        [k, 0.0, -k, -p["C2"], 0.0],  # joint II: spring - viscous (+ tau_d2), eq. (9)
+    ])
+    return PlantModel(dict(p), a, b, torque, (p["f1"], p["f2"]))
+
+
+def state_derivative(model: PlantModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Return dx/dt of eq. (10) for state ``x`` and input ``u = [e_a, tau_d2, F1, F2]``."""
+    return model.a @ x + model.b @ u
+
+
+class PlantIntegrator:
+    """Exact hybrid integrator of the plant: linear part by matrix exponential, stick-slip by events.
+
+    The working vector is ``z = [x (5), e_a, tau_d2, F1, F2]``.  The friction mode of joint
+    j is ``modes[j]``: +1 or -1 while it slides that way, 0 while it sticks.  A joint without
+    Coulomb friction (``f = 0``) always counts as sliding with zero friction, which leaves
+    the linear system of eq. (10).
+
+    One matrix per (stuck pattern, step size), cached, gives in a single product the state
+    at the end of the step and the guard values and slopes at both ends; only a step in
+    which a guard crosses zero, or comes within reach of zero, pays for event location.
+    """
+
+    def __init__(self, model: PlantModel) -> None:
+        """Create an integrator at rest (all states zero, frictional joints stuck)."""
+        self.model = model
+        self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
+        self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
+        ab = np.hstack([model.a, model.b])
+        self._ab = ab
+        self._torque_z = np.hstack([model.torque, np.array([[0, 0, 0, 0], [0, 1.0, 0, 0]])])
+        self.z = np.zeros(9)
+        self.modes = [0, 0]
+        self.reset()
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state ``[theta1, omega1, theta2, omega2, i_d]`` (a copy)."""
+        return self.z[:5].copy()
+
+    def reset(self) -> None:
+        """Return to rest: zero state, every joint with friction stuck."""
+        self.z = np.zeros(9)
+        self.modes = [0 if f > 0 else 1 for f in self.model.friction]
+
+    def state_list(self) -> list[float]:
+        """Return the full internal state as plain floats: x then the two modes."""
+        return [float(v) for v in self.z[:5]] + [float(m) for m in self.modes]
+
+    def load_state(self, values: list[float]) -> None:
+        """Restore a state produced by :meth:`state_list`."""
+        self.z = np.zeros(9)
+        self.z[:5] = values[:5]
+        self.modes = [int(values[5]), int(values[6])]
+
+    # --- stepping ----------------------------------------------------------------------
+    def step(self, e_a: float, tau_d2: float, h: float) -> None:
+        """Advance the state by ``h`` seconds with ``e_a`` and ``tau_d2`` held constant."""
+        t_left = h
+        for _ in range(_MAX_EVENTS_PER_STEP):
+            self._resolve_modes(e_a, tau_d2)
+            q = self._step_matrix(t_left, cache=(t_left == h))
+            r = (q @ self.z).tolist()
+            if not self._needs_event_search(r, t_left):
+                self.z[:5] = r[:5]
+                return
+            t_event = self._first_event(t_left)
+            if t_event is None:
+                self.z[:5] = r[:5]
+                return
+            self.z[:5] = self._propagate(t_event)
+            self._snap_stopped_joints()
+            t_left -= t_event
+            if t_left <= 0.0:
+                return
+        self._resolve_modes(e_a, tau_d2)
+        self.z[:5] = self._propagate(t_left)
+
+    def _resolve_modes(self, e_a: float, tau_d2: float) -> None:
+        """Set the inputs into ``z`` and decide which joints stick and which slide (and which way)."""
+        z = self.z
+        z[5] = e_a
+        z[6] = tau_d2
+        torques = None
+        for j in self._frictional:
+            omega = z[_OMEGA[j]]
+            if omega != 0.0:
+                self.modes[j] = 1 if omega > 0.0 else -1
+                continue
+            if torques is None:
+                torques = (self._torque_z @ z).tolist()
+            f = self.model.friction[j]
+            self.modes[j] = 0 if abs(torques[j]) <= f else (1 if torques[j] > 0.0 else -1)
+        f1, f2 = self.model.friction
+        z[7] = -f1 * self.modes[0]
+        z[8] = -f2 * self.modes[1]
+
+    def _snap_stopped_joints(self) -> None:
+        """Set the speed of a sliding joint that just reached (or crossed) zero exactly to 0."""
+        for j in self._frictional:
+            k = _OMEGA[j]
+            if self.modes[j] != 0 and self.z[k] * self.modes[j] <= 0.0:
+                self.z[k] = 0.0
+
+    def _needs_event_search(self, r: list[float], t: float) -> bool:
+        """True when a guard crossed zero over the step, or came within reach of it.
+
+        ``r`` holds the rows of :meth:`_step_matrix` applied to ``z``.  A guard is the speed
+        (times its direction) of a sliding joint, or ``f - |torque|`` of a stuck one; it is
+        within reach when its smaller end value is below its largest end slope times ``t``.
+        """
+        for j in self._frictional:
+            m = self.modes[j]
+            if m == 0:
+                f = self.model.friction[j]
+                g0, g1 = f - abs(r[15 + j]), f - abs(r[7 + j])
+                slope = max(abs(r[9 + j]), abs(r[13 + j]))
+                if g1 < 0.0 or g0 < 0.0:
+                    return True
+            else:
+                g0, g1 = m * self.z[_OMEGA[j]], m * r[_OMEGA[j]]
+                slope = max(abs(r[5 + j]), abs(r[11 + j]))
+                if g1 <= 0.0:
+                    return True
+            if min(g0, g1) < slope * t:
+                return True
+        return False
+
+    def _step_matrix(self, t: float, cache: bool) -> np.ndarray:
+        """Rows: x(t) (5), omega' at 0 (2), torque at t (2), torque' at 0 (2),
+        omega' at t (2), torque' at t (2), torque at 0 (2); all linear in ``z``."""
+        key = (self.modes[0] == 0, self.modes[1] == 0, t)
+        q = self._cache.get(key) if cache else None
+        if q is None:
+            pg, ab_mode = self._exact_matrices(key[0], key[1], t)
+            z_end = np.vstack([pg, np.hstack([np.zeros((4, 5)), np.eye(4)])])
+            omega_rate = ab_mode[list(_OMEGA), :]
+            torque_rate = self._torque_z[:, :5] @ ab_mode
+            q = np.vstack([
+                pg, omega_rate, self._torque_z @ z_end, torque_rate,
+                omega_rate @ z_end, torque_rate @ z_end, self._torque_z,
+            ])
+            if cache:
+                if len(self._cache) > 64:
+                    self._cache.clear()
+                self._cache[key] = q
+        return q
+
+    def _exact_matrices(self, stuck1: bool, stuck2: bool, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """ZOH discretisation of the mode's system over ``t``: ``[Phi | Gamma]`` and ``[A | B]``."""
+        ab = self._ab.copy()
+        for j, stuck in enumerate((stuck1, stuck2)):
+            if stuck:  # a stuck joint keeps its angle and zero speed exactly
+                ab[_THETA[j], :] = 0.0
+                ab[_OMEGA[j], :] = 0.0
+        augmented = np.zeros((9, 9))
+        augmented[:5, :] = ab * t
+        return expm(augmented)[:5, :], ab
+
+    def _propagate(self, t: float) -> np.ndarray:
+        """State after ``t`` seconds in the current mode, from the current ``z``."""
+        pg, _ = self._exact_matrices(self.modes[0] == 0, self.modes[1] == 0, t)
+        return pg @ self.z
+
+    # --- events ------------------------------------------------------------------------
+    def _crossed(self, x: np.ndarray) -> bool:
+        """True when, at state ``x`` (inputs from ``z``), a guard has crossed zero."""
+        torques = None
+        for j in self._frictional:
+            m = self.modes[j]
+            if m != 0:
+                if m * x[_OMEGA[j]] <= 0.0:
+                    return True
+                continue
+            if torques is None:
+                torques = self._torque_z[:, :5] @ x + self._torque_z[:, 5:] @ self.z[5:]
+            if abs(torques[j]) > self.model.friction[j]:
+                return True
+        return False
+
+    def _first_event(self, t: float) -> float | None:
+        """Time of the first mode change within ``(0, t]``, or None when there is none."""
+        dt = t / _SCAN_POINTS
+        pg, _ = self._exact_matrices(self.modes[0] == 0, self.modes[1] == 0, dt)
+        z = self.z.copy()
+        for k in range(1, _SCAN_POINTS + 1):
+            z[:5] = pg @ z
+            if self._crossed(z[:5]):
+                return self._bisect((k - 1) * dt, k * dt)
+        return None
+
+    def _bisect(self, lo: float, hi: float) -> float:
+        """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``."""
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:
+                break
+            if self._crossed(self._propagate(mid)):
+                hi = mid
+            else:
+                lo = mid
+        return hi

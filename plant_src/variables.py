@@ -1,0 +1,35 @@
+"""The variable table of the plant FMU ``FlexibleJointPlant`` (DESIGN.md, "Plant FMU").
+
+Each row is ``(name, causality, variability, unit, description)``.  This one table drives
+the FMU's registration, the modelDescription fix-up (units), the FMU's documentation and
+the tests.  Standard library only: it runs inside the FMU.
+"""
+
+from __future__ import annotations
+
+from .parameters import DEFAULTS
+
+__all__ = ["DESCRIPTION", "MODEL_NAME", "START_VALUES", "VARIABLES"]
+
+MODEL_NAME = "FlexibleJointPlant"
+DESCRIPTION = (
+    "DC motor, harmonic reducer, joint I, torsion spring and joint II of a flexible-joint "
+    "robot (eqs. 1-10 of the paper, C1 term per DESIGN.md), with Coulomb friction and "
+    "stiction on both joints; exact zero-order-hold integration."
+)
+
+VARIABLES: tuple[tuple[str, str, str, str, str], ...] = (
+    ("e_a", "input", "continuous", "V", "Armature voltage of the DC motor (eq. 2)"),
+    ("tau_d2", "input", "continuous", "N.m",
+     "External torque on joint II, a disturbance; positive drives it forward (eq. 9)"),
+    ("theta1", "output", "continuous", "rad", "Rotation angle of joint I"),
+    ("omega1", "output", "continuous", "rad/s", "Angular speed of joint I"),
+    ("theta2", "output", "continuous", "rad", "Rotation angle of joint II"),
+    ("omega2", "output", "continuous", "rad/s", "Angular speed of joint II"),
+    ("i_d", "output", "continuous", "A", "Armature current of the DC motor (eq. 4)"),
+) + tuple(
+    (name, "parameter", "fixed", par.unit, f"{par.description} [{par.source}]")
+    for name, par in DEFAULTS.items()
+)
+
+START_VALUES: dict[str, float] = {name: par.value for name, par in DEFAULTS.items()}
