@@ -49,6 +49,7 @@ _THETA = (0, 2)
 _MAX_EVENTS_PER_STEP = 32  # bounds the work of a step; real runs see a handful per run
 _SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
 _BISECTIONS = 60  # halvings of the event bracket (to below 1e-15 of the step)
+_SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,7 @@ class PlantIntegrator:
         """Create an integrator at rest (all states zero, frictional joints stuck)."""
         self.model = model
         self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
+        self._cached_step = 0.0
         self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
         ab = np.hstack([model.a, model.b])
         self._ab = ab
@@ -233,6 +235,8 @@ class PlantIntegrator:
     def _step_matrix(self, t: float, cache: bool) -> np.ndarray:
         """Rows: x(t) (5), omega' at 0 (2), torque at t (2), torque' at 0 (2),
         omega' at t (2), torque' at t (2), torque at 0 (2); all linear in ``z``."""
+        if cache and abs(t - self._cached_step) <= _SAME_STEP * self._cached_step:
+            t = self._cached_step  # a master's time arithmetic jitters h by an ulp or so
         key = (self.modes[0] == 0, self.modes[1] == 0, t)
         q = self._cache.get(key) if cache else None
         if q is None:
@@ -248,6 +252,7 @@ class PlantIntegrator:
                 if len(self._cache) > 64:
                     self._cache.clear()
                 self._cache[key] = q
+                self._cached_step = t
         return q
 
     def _exact_matrices(self, stuck1: bool, stuck2: bool, t: float) -> tuple[np.ndarray, np.ndarray]:
