@@ -78,6 +78,7 @@ class TableSlave(Fmi2Slave):
                 description=description,
             ))
             self._by_ref[len(self._by_ref)] = (name, causality, variability)
+        self._inputs = [name for name, causality, *_ in self.VARIABLES if causality == "input"]
         self._phase = "instantiated"  # -> initialization -> stepping -> terminated
         self._refusal = ""
         self._time = 0.0
@@ -136,8 +137,8 @@ class TableSlave(Fmi2Slave):
             return f"current time {current_time!r} is not finite"
         if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
             return f"current time {current_time!r} does not match the FMU's time {self._time!r}"
-        bad = [f"{n} = {getattr(self, n)!r}" for n, c, _, _, _ in self.VARIABLES
-               if c == "input" and not math.isfinite(getattr(self, n))]
+        bad = [f"{n} = {getattr(self, n)!r}" for n in self._inputs
+               if not math.isfinite(getattr(self, n))]
         if bad:
             return "non-finite input " + ", ".join(bad)
         return ""

@@ -1,0 +1,43 @@
+"""A trivial pass-through pythonfmu FMU, built in the benchmark's own run as its baseline.
+
+``PassThrough`` copies its inputs ``u0..u(n-1)`` to its outputs ``y0..y(m-1)`` (the last
+input repeats) in ``do_step``: the cost of pythonfmu and fmpy with no model behind them.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+TEMPLATE = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class {name}(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for k in range({inputs}):
+            setattr(self, f"u{{k}}", 0.0)
+            self.register_variable(Real(f"u{{k}}", causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous))
+        for k in range({outputs}):
+            setattr(self, f"y{{k}}", 0.0)
+            self.register_variable(Real(f"y{{k}}", causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        for k in range({outputs}):
+            setattr(self, f"y{{k}}", getattr(self, f"u{{min(k, {inputs} - 1)}}"))
+        return True
+'''
+
+
+def build_passthrough(out_dir: Path, inputs: int, outputs: int,
+                      name: str = "PassThrough") -> Path:
+    """Build ``out_dir/<name>.fmu`` with ``inputs`` inputs and ``outputs`` outputs."""
+    from pythonfmu import FmuBuilder
+
+    with tempfile.TemporaryDirectory() as tmp:
+        script = Path(tmp) / f"{name}.py"
+        script.write_text(TEMPLATE.format(name=name, inputs=inputs, outputs=outputs))
+        return Path(FmuBuilder.build_FMU(script, dest=out_dir))

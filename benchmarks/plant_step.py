@@ -1,0 +1,81 @@
+"""Cost of one co-simulation step of the plant FMU through fmpy, against a trivial FMU.
+
+Prints, measured in the same run:
+* the plant FMU's step through fmpy (setReal e_a, doStep, getReal of the five states);
+* the same calls on a trivial pass-through pythonfmu FMU (1 input, 5 outputs), and the ratio
+  (target: at most 2x);
+* the plant core's own step with an unchanged step size (target: at most 10 us).
+
+Run: ``python benchmarks/plant_step.py``.  Each figure is the best of several repeats.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import timeit
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
+
+from flexjoint.build import build_fmu, specs  # noqa: E402
+from flexjoint.fmi_host import ExtractedFmu  # noqa: E402
+from passthrough import build_passthrough  # noqa: E402
+from plant_src.core import PlantIntegrator, build_model  # noqa: E402
+
+STEPS = 2000
+REPEATS = 5
+H = 0.005
+
+
+def fmu_step_cost(path: Path, input_name: str, output_names: list[str]) -> float:
+    """Seconds per (setReal, doStep, getReal) cycle, best of REPEATS runs of STEPS steps."""
+    with ExtractedFmu(path) as fmu:
+        best = float("inf")
+        for _ in range(REPEATS):
+            inst = fmu.instantiate("bench")
+            inst.initialize()
+            slave = inst.slave
+            in_ref = inst.refs([input_name])
+            out_refs = inst.refs(output_names)
+            t = 0.0
+
+            def cycle() -> None:
+                nonlocal t
+                slave.setReal(in_ref, [22.0])
+                slave.doStep(t, H)
+                slave.getReal(out_refs)
+                t += H
+
+            best = min(best, timeit.timeit(cycle, number=STEPS) / STEPS)
+            inst.free()
+    return best
+
+
+def core_step_cost() -> float:
+    """Seconds per core step at an unchanged step size, friction on, joints sliding."""
+    plant = PlantIntegrator(build_model())
+    for _ in range(400):
+        plant.step(22.0, 0.0, H)
+    return min(timeit.repeat(lambda: plant.step(22.0, 0.0, H), number=STEPS,
+                             repeat=REPEATS)) / STEPS
+
+
+def main() -> None:
+    """Build both FMUs, measure, print the figures and the ratio."""
+    with tempfile.TemporaryDirectory() as tmp:
+        plant = build_fmu(specs()["FlexibleJointPlant"], Path(tmp))
+        trivial = build_passthrough(Path(tmp), inputs=1, outputs=5)
+        states = ["theta1", "omega1", "theta2", "omega2", "i_d"]
+        plant_cost = fmu_step_cost(plant, "e_a", states)
+        trivial_cost = fmu_step_cost(trivial, "u0", [f"y{k}" for k in range(5)])
+    core_cost = core_step_cost()
+    print(f"plant FMU step through fmpy   : {plant_cost * 1e6:8.2f} us")
+    print(f"trivial FMU step through fmpy : {trivial_cost * 1e6:8.2f} us")
+    print(f"ratio plant / trivial         : {plant_cost / trivial_cost:8.2f}  (target <= 2)")
+    print(f"plant core step (same h)      : {core_cost * 1e6:8.2f} us  (target <= 10)")
+
+
+if __name__ == "__main__":
+    main()
