@@ -40,6 +40,7 @@ __all__ = [
     "PlantIntegrator",
     "PlantModel",
     "build_model",
+    "steady_state_voltage",
     "state_derivative",
 ]
 
@@ -106,6 +107,21 @@ def build_model(params: Mapping[str, float] | None = None) -> PlantModel:
         [k, 0.0, -k, -p["C2"], 0.0],  # joint II: spring - viscous (+ tau_d2), eq. (9)
     ])
     return PlantModel(dict(p), a, b, torque, (p["f1"], p["f2"]))
+
+
+def steady_state_voltage(params: Mapping[str, float] | None, omega: float,
+                         tau_d2: float = 0.0) -> float:
+    """Constant ``e_a`` at which both joints slide at ``omega`` (rad/s) in steady state.
+
+    In steady sliding ``omega1 = omega2 = omega``, ``di/dt = 0`` (eq. 4) and the torques of
+    eqs. (8)-(9) balance: ``Km i_m i = (C1 + C2) omega + f1 + f2 - tau_d2`` (friction
+    opposing ``omega > 0``), ``i = (e_a - Ke i_m omega) / R``.
+    """
+    p = build_model(params).params
+    sign = 1.0 if omega >= 0 else -1.0
+    load = (p["C1"] + p["C2"]) * omega + sign * (p["f1"] + p["f2"]) - tau_d2
+    current = load / (p["Km"] * p["i_m"])
+    return p["R"] * current + p["Ke"] * p["i_m"] * omega
 
 
 def state_derivative(model: PlantModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from plant_src.core import PlantIntegrator, build_model
+from plant_src.core import PlantIntegrator, build_model, steady_state_voltage
 from plant_src.expm import expm
 from plant_src.parameters import DEFAULTS, validate
 
@@ -88,6 +88,13 @@ def test_speed_settles_to_the_force_balance():
     samples, _ = run(build_model(), voltage, 100.0, 0.05)
     assert samples[-1, 1] == pytest.approx(omega, rel=1e-4)
     assert samples[-1, 3] == pytest.approx(omega, rel=1e-4)
+
+
+def test_steady_state_voltage_gives_the_target_speed():
+    target = 34.906585  # 2000 deg/s
+    voltage = steady_state_voltage(None, target)
+    samples, _ = run(build_model(), voltage, 100.0, 0.05)
+    assert samples[-1, 3] == pytest.approx(target, rel=1e-4)
 
 
 def test_a_sliding_joint_that_stops_sticks_without_chatter():
