@@ -19,10 +19,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
-from flexjoint.build import build_fmu, specs  # noqa: E402
-from flexjoint.fmi_host import ExtractedFmu  # noqa: E402
-from passthrough import build_passthrough  # noqa: E402
-from plant_src.core import PlantIntegrator, build_model  # noqa: E402
+from passthrough import build_passthrough
+
+from flexjoint.build import build_fmu, specs
+from flexjoint.fmi_host import ExtractedFmu
+from plant_src.core import PlantIntegrator, build_model
 
 STEPS = 2000
 REPEATS = 5
@@ -36,21 +37,23 @@ def fmu_step_cost(path: Path, input_name: str, output_names: list[str]) -> float
         for _ in range(REPEATS):
             inst = fmu.instantiate("bench")
             inst.initialize()
-            slave = inst.slave
-            in_ref = inst.refs([input_name])
-            out_refs = inst.refs(output_names)
-            t = 0.0
-
-            def cycle() -> None:
-                nonlocal t
-                slave.setReal(in_ref, [22.0])
-                slave.doStep(t, H)
-                slave.getReal(out_refs)
-                t += H
-
+            cycle = _cycle(inst.slave, inst.refs([input_name]), inst.refs(output_names))
             best = min(best, timeit.timeit(cycle, number=STEPS) / STEPS)
             inst.free()
     return best
+
+
+def _cycle(slave, in_ref: list[int], out_refs: list[int]):
+    """One co-simulation step as a master makes it: set the input, step, get the outputs."""
+    clock = [0.0]
+
+    def cycle() -> None:
+        slave.setReal(in_ref, [22.0])
+        slave.doStep(clock[0], H)
+        slave.getReal(out_refs)
+        clock[0] += H
+
+    return cycle
 
 
 def core_step_cost() -> float:

@@ -98,7 +98,7 @@ def load_rule_table(path: Path = TABLE1_PATH) -> tuple[tuple[Cell, ...], ...]:
         raise ValueError(f"{path} line {number}: header must list {' '.join(TABLE_LABELS)}")
     return tuple(
         _parse_row(tokens, label, f"{path} line {number}")
-        for (number, tokens), label in zip(rows[1:], TABLE_LABELS)
+        for (number, tokens), label in zip(rows[1:], TABLE_LABELS, strict=True)
     )
 
 
@@ -227,7 +227,7 @@ def _parse_cell(token: str, where: str) -> Cell:
 
 def _centres_of(labels: tuple[tuple[Cell, ...], ...]) -> np.ndarray:
     """The consequents' centres, shape (7, 7, 3), read-only."""
-    centre = dict(zip(TABLE_LABELS, CENTRES))
+    centre = dict(zip(TABLE_LABELS, CENTRES, strict=True))
     table = np.array([[[centre[c] for c in cell] for cell in row] for row in labels])
     table.flags.writeable = False
     return table

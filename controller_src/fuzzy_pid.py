@@ -42,6 +42,7 @@ FUZZY_PARAMETER_RULES: dict[str, str] = {
 }
 """What each parameter of the ``FuzzyPID`` controller must be."""
 
+
 class FuzzyGains(NamedTuple):
     """The fuzzy increments and the gains in force (eqs. 15-17)."""
 
@@ -148,12 +149,29 @@ def fuzzy_pid_step(
     e = speed_error(omega_ref, omega2)
     de = error_rate(state, e, h=h, tau_de=tau_de)
     gains = fuzzy_gains(
-        -e, -de, q_e=q_e, q_de=q_de, s_Kp=s_Kp, s_Ki=s_Ki, s_Kd=s_Kd,
-        Kp0=Kp0, Ki0=Ki0, Kd0=Kd0,
+        -e,
+        -de,
+        q_e=q_e,
+        q_de=q_de,
+        s_Kp=s_Kp,
+        s_Ki=s_Ki,
+        s_Kd=s_Kd,
+        Kp0=Kp0,
+        Ki0=Ki0,
+        Kd0=Kd0,
     )
     step = pid_output(
-        state, e, de, h=h, Kp=gains.Kp, Ki=gains.Ki, Kd=gains.Kd,
-        omega1=omega1, omega2=omega2, k_sync=k_sync, u_max=u_max,
+        state,
+        e,
+        de,
+        h=h,
+        Kp=gains.Kp,
+        Ki=gains.Ki,
+        Kd=gains.Kd,
+        omega1=omega1,
+        omega2=omega2,
+        k_sync=k_sync,
+        u_max=u_max,
     )
     return FuzzyPidStep(step.u, e, de, gains, step.state)
 
@@ -164,4 +182,3 @@ def validate_fuzzy_pid_parameters(params: Mapping[str, object]) -> list[str]:
     See :func:`.pid.validate_parameters`; the rules are :data:`FUZZY_PARAMETER_RULES`.
     """
     return validate_parameters(params, FUZZY_PARAMETER_RULES)
-

@@ -13,11 +13,12 @@ A sample-and-hold controller: at the start of each communication step of length 
 - Output ``u = clip(Kp*e + I + Kd*de_f - k_sync*(omega1 - omega2), -u_max, u_max)``.
 - Integral: ``I`` accumulates ``Ki*e*h`` (it integrates ``Ki*e``, so a change of ``Ki`` does not
   kick the output). Backward Euler: the increment with the current ``e`` is added before the
-  output is formed, unless anti-windup blocks it: the increment is dropped when the output with
-  it would be saturated in the direction of the error (``u_unsat > u_max`` and ``e > 0``, or
-  ``u_unsat < -u_max`` and ``e < 0``); ``u`` is then formed with the old ``I``. Under a held
-  error the integral thus stays within ``u_max - Kp*e`` (no windup), and the command may stop
-  short of the limit by less than one increment ``Ki*e*h`` (the whole increment is dropped).
+  output is formed. Anti-windup: integration stops while the output is saturated in the
+  direction of the error (``u_unsat > u_max`` and ``e > 0``, or ``u_unsat < -u_max`` and
+  ``e < 0``): the increment is cut so that the output just reaches the limit, and the
+  integral never moves further in the error's direction once the rest of the output alone
+  saturates.  So the integral cannot wind up (under a held error ``e > 0`` with
+  ``Kd = k_sync = 0`` it stays at most ``u_max - Kp*e``), and the command reaches ``u_max``.
 
 Everything here is a pure function of its arguments: the state lives in :class:`PidState`.
 """
@@ -32,6 +33,7 @@ from typing import NamedTuple
 
 __all__ = [
     "PARAMETER_RULES",
+    "U_MAX",
     "PidState",
     "PidStep",
     "error_rate",
@@ -193,11 +195,11 @@ def pid_output(
     """
     rest = Kp * e + Kd * de - k_sync * (omega1 - omega2)
     integral = state.integral + Ki * e * h
-    u = rest + integral
-    if (u > u_max and e > 0.0) or (u < -u_max and e < 0.0):
-        integral = state.integral
-        u = rest + integral
-    u = max(min(u, u_max), -u_max)
+    if rest + integral > u_max and e > 0.0:  # anti-windup: integrate only up to the limit
+        integral = max(state.integral, min(integral, u_max - rest))
+    elif rest + integral < -u_max and e < 0.0:
+        integral = min(state.integral, max(integral, -u_max - rest))
+    u = max(min(rest + integral, u_max), -u_max)
     return PidStep(u, e, de, PidState(integral, e, de, True))
 
 
@@ -238,8 +240,17 @@ def pid_step(
     e = speed_error(omega_ref, omega2)
     de = error_rate(state, e, h=h, tau_de=tau_de)
     return pid_output(
-        state, e, de, h=h, Kp=Kp, Ki=Ki, Kd=Kd, omega1=omega1, omega2=omega2,
-        k_sync=k_sync, u_max=u_max,
+        state,
+        e,
+        de,
+        h=h,
+        Kp=Kp,
+        Ki=Ki,
+        Kd=Kd,
+        omega1=omega1,
+        omega2=omega2,
+        k_sync=k_sync,
+        u_max=u_max,
     )
 
 

@@ -40,8 +40,8 @@ __all__ = [
     "PlantIntegrator",
     "PlantModel",
     "build_model",
-    "steady_state_voltage",
     "state_derivative",
+    "steady_state_voltage",
 ]
 
 STATE_NAMES = ("theta1", "omega1", "theta2", "omega2", "i_d")

@@ -18,10 +18,9 @@ G_K = 1.0 / (2.0 * 0.4247**2)  # Gaussian exponent factor, 1 / (2 sigma^2)
 def _simpful_variable() -> sf.LinguisticVariable:
     """Seven sets: Gaussians NB, PB at -3, 3 (sigma 0.4247), triangles NM..PM in between."""
     sets = [sf.FuzzySet(function=sf.Gaussian_MF(-3.0, 0.4247), term="NB")]
-    for term, centre in zip(("NM", "NS", "Z", "PS", "PM"), (-2.0, -1.0, 0.0, 1.0, 2.0)):
-        sets.append(
-            sf.FuzzySet(function=sf.Triangular_MF(centre - 1.0, centre, centre + 1.0), term=term)
-        )
+    for term, centre in zip(("NM", "NS", "Z", "PS", "PM"), (-2, -1, 0, 1, 2), strict=True):
+        triangle = sf.Triangular_MF(centre - 1.0, float(centre), centre + 1.0)
+        sets.append(sf.FuzzySet(function=triangle, term=term))
     sets.append(sf.FuzzySet(function=sf.Gaussian_MF(3.0, 0.4247), term="PB"))
     return sf.LinguisticVariable(sets, universe_of_discourse=[-3.0, 3.0])
 
@@ -32,14 +31,14 @@ def simpful_system() -> sf.FuzzySystem:
     system = sf.FuzzySystem(show_banner=False, verbose=False)
     system.add_linguistic_variable("dev", _simpful_variable())
     system.add_linguistic_variable("rate", _simpful_variable())
-    for term, centre in zip(("NB", "NM", "NS", "Z", "PS", "PM", "PB"), range(-3, 4)):
+    for term, centre in zip(("NB", "NM", "NS", "Z", "PS", "PM", "PB"), range(-3, 4), strict=True):
         system.set_crisp_output_value(term, float(centre))
     rows = ("NB", "NM", "NS", "Z", "PS", "PM", "PB")
     rules = [
         f"IF (dev IS {rows[i]}) AND (rate IS {rows[j]}) THEN ({out} IS {PAPER_TO_SET[label]})"
         for i, row in enumerate(fuzzy.RULE_LABELS)
         for j, cell in enumerate(row)
-        for out, label in zip(OUTPUTS, cell)
+        for out, label in zip(OUTPUTS, cell, strict=True)
     ]
     system.add_rules(rules, verbose=False)
     return system
@@ -63,10 +62,11 @@ def _assert_matches_simpful(system: sf.FuzzySystem, values: np.ndarray) -> None:
             if key not in cache:  # points beyond +-3 clip to the same simpful input
                 cache[key] = _simpful_infer(system, *key)
             got = fuzzy.infer(float(x), float(y))
-            worst = max(worst, max(abs(a - b) for a, b in zip(got, cache[key])))
+            worst = max(worst, max(abs(a - b) for a, b in zip(got, cache[key], strict=True)))
     assert worst <= 1e-12
 
 
+@pytest.mark.slow
 def test_engine_equals_simpful_on_a_grid_with_the_clipped_region(simpful_system):
     values = np.arange(-50, 51) * 0.09  # 101 x 101 = 10,201 points on [-4.5, 4.5]
     assert (np.abs(values) > 3.0).sum() == 34
@@ -132,7 +132,8 @@ def test_vectorised_equals_scalar():
     y = rng.uniform(-4.0, 4.0, size=(40, 50))
     grid = fuzzy.infer_grid(x, y)
     assert grid.shape == (40, 50, 3)
-    scalar = np.array([[fuzzy.infer(a, b) for a, b in zip(rx, ry)] for rx, ry in zip(x, y)])
+    scalar = np.array([fuzzy.infer(a, b) for a, b in zip(x.ravel(), y.ravel(), strict=True)])
+    scalar = scalar.reshape(40, 50, 3)
     np.testing.assert_allclose(grid, scalar, rtol=0.0, atol=1e-14)
     column = fuzzy.infer_grid(np.array([[0.5], [-1.5]]), np.array([2.0, 0.25, -3.5]))
     assert column.shape == (2, 3, 3)

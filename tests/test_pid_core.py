@@ -34,8 +34,17 @@ def test_proportional_only_is_the_clipped_proportional_term():
     rng = np.random.default_rng(1)
     state = PidState()
     for omega_ref, omega2, omega1 in rng.uniform(-80.0, 80.0, size=(500, 3)):
-        step = pid_step(state, omega_ref=omega_ref, omega2=omega2, omega1=omega1, h=H,
-                        Kp=0.7, Ki=0.0, Kd=0.0, u_max=24.0)
+        step = pid_step(
+            state,
+            omega_ref=omega_ref,
+            omega2=omega2,
+            omega1=omega1,
+            h=H,
+            Kp=0.7,
+            Ki=0.0,
+            Kd=0.0,
+            u_max=24.0,
+        )
         assert step.u == max(-24.0, min(24.0, 0.7 * (omega_ref - omega2)))
         state = step.state
 
@@ -44,18 +53,26 @@ def test_output_never_leaves_the_limits():
     rng = np.random.default_rng(2)
     state = fuzzy_state = PidState()
     for k in range(3000):
-        gains = dict(zip(("Kp", "Ki", "Kd"), rng.uniform(-50.0, 50.0, 3)))
-        inputs = dict(zip(("omega_ref", "omega2", "omega1"), rng.uniform(-100.0, 100.0, 3)))
+        gains = dict(zip(("Kp", "Ki", "Kd"), rng.uniform(-50.0, 50.0, 3), strict=True))
+        speeds = rng.uniform(-100.0, 100.0, 3)
+        inputs = dict(zip(("omega_ref", "omega2", "omega1"), speeds, strict=True))
         common = {"h": H, "k_sync": rng.uniform(0, 5), "u_max": 12.0, "tau_de": 0.01 * (k % 2)}
         step = pid_step(state, **inputs, **gains, **common)
-        fuzzy_step = fuzzy_pid_step(fuzzy_state, **inputs, Kp0=gains["Kp"], Ki0=gains["Ki"],
-                                    Kd0=gains["Kd"], **FUZZY, **common)
+        fuzzy_step = fuzzy_pid_step(
+            fuzzy_state,
+            **inputs,
+            Kp0=gains["Kp"],
+            Ki0=gains["Ki"],
+            Kd0=gains["Kd"],
+            **FUZZY,
+            **common,
+        )
         assert abs(step.u) <= 12.0 and abs(fuzzy_step.u) <= 12.0
         state, fuzzy_state = step.state, fuzzy_step.state
 
 
 def test_integrator_does_not_wind_up_in_a_long_saturation():
-    # While e > 0 an increment is kept only if Kp*e + I_new <= u_max (Kd = k_sync = 0), so
+    # While e > 0 the integral grows only until Kp*e + I = u_max (Kd = k_sync = 0), so
     # I <= u_max - Kp*e_sat during the saturation. Once e = -E the integral falls by
     # Ki*E*h a step, and u = -Kp*E + I turns negative within
     # floor((u_max - Kp*e_sat - Kp*E) / (Ki*E*h)) + 1 steps; a wound-up integral
@@ -64,11 +81,8 @@ def test_integrator_does_not_wind_up_in_a_long_saturation():
     steps = _run([e_sat] * 2000 + [-e_back] * 2000, Kp=kp, Ki=ki, Kd=0.0, u_max=u_max)
     saturated = steps[:2000]
     peak = max(s.state.integral for s in saturated)
-    assert peak <= u_max - kp * e_sat + 1e-12
-    assert peak >= u_max - kp * e_sat - ki * e_sat * H  # it grew until anti-windup held it
-    # The rule drops a whole increment that would cross the limit, so the command may stop
-    # short of u_max by less than one increment Ki*e*h (here 2.5 V):
-    assert u_max - ki * e_sat * H < saturated[-1].u <= u_max
+    assert peak == pytest.approx(u_max - kp * e_sat, abs=1e-12)  # held right at the limit
+    assert saturated[-1].u == u_max  # the last increment is cut to reach u_max, not dropped
     bound = math.floor((u_max - kp * e_sat - kp * e_back) / (ki * e_back * H)) + 1
     first_negative = next(n for n, s in enumerate(steps[2000:], start=1) if s.u < 0.0)
     assert first_negative <= bound
@@ -117,15 +131,25 @@ def test_a_change_of_ki_does_not_kick_the_output():
     # only 5*2*h = 0.05 (a Ki*integral(e) form would jump by (5 - 1)*1 = 4).
     before = _run([2.0] * 100, Kp=1.0, Ki=1.0, Kd=0.0)[-1]
     assert before.state.integral == pytest.approx(1.0, rel=1e-12)
-    after = pid_step(before.state, omega_ref=2.0, omega2=0.0, omega1=0.0, h=H,
-                     Kp=1.0, Ki=5.0, Kd=0.0)
+    after = pid_step(
+        before.state, omega_ref=2.0, omega2=0.0, omega1=0.0, h=H, Kp=1.0, Ki=5.0, Kd=0.0
+    )
     assert after.u - before.u == pytest.approx(5.0 * 2.0 * H, rel=1e-9)
 
 
 def test_speed_difference_term_opposes_joint_one_running_ahead():
     for omega1, expected in ((12.0, -1.0), (8.0, 1.0)):
-        step = pid_step(PidState(), omega_ref=10.0, omega2=10.0, omega1=omega1, h=H,
-                        Kp=0.0, Ki=0.0, Kd=0.0, k_sync=0.5)
+        step = pid_step(
+            PidState(),
+            omega_ref=10.0,
+            omega2=10.0,
+            omega1=omega1,
+            h=H,
+            Kp=0.0,
+            Ki=0.0,
+            Kd=0.0,
+            k_sync=0.5,
+        )
         assert step.u == expected
 
 
@@ -134,12 +158,16 @@ def test_gain_schedule_is_k0_plus_scaled_engine_output_floored_at_zero():
     floored = 0
     for d, dd, q_e, q_de, s_p, s_i, s_d, k_p, k_i, k_d in rng.uniform(-1, 1, (400, 10)):
         d, dd, q_e, q_de = 40 * d, 4000 * dd, abs(q_e), 0.01 * abs(q_de)
-        g = fuzzy_gains(d, dd, q_e=q_e, q_de=q_de, s_Kp=s_p, s_Ki=s_i, s_Kd=s_d,
-                        Kp0=k_p, Ki0=k_i, Kd0=k_d)
+        g = fuzzy_gains(
+            d, dd, q_e=q_e, q_de=q_de, s_Kp=s_p, s_Ki=s_i, s_Kd=s_d, Kp0=k_p, Ki0=k_i, Kd0=k_d
+        )
         y = fuzzy.infer(float(np.clip(q_e * d, -3, 3)), float(np.clip(q_de * dd, -3, 3)))
         assert (g.dKp, g.dKi, g.dKd) == (s_p * y[0], s_i * y[1], s_d * y[2])
-        assert (g.Kp, g.Ki, g.Kd) == (max(0.0, k_p + g.dKp), max(0.0, k_i + g.dKi),
-                                      max(0.0, k_d + g.dKd))
+        assert (g.Kp, g.Ki, g.Kd) == (
+            max(0.0, k_p + g.dKp),
+            max(0.0, k_i + g.dKi),
+            max(0.0, k_d + g.dKd),
+        )
         floored += (k_p + g.dKp < 0) + (k_i + g.dKi < 0) + (k_d + g.dKd < 0)
     assert floored > 20  # the floor at 0 was exercised
 
@@ -149,8 +177,14 @@ def test_fuzzy_pid_step_is_the_pid_core_with_the_scheduled_gains():
     state = PidState()
     k0 = {"Kp0": 0.5, "Ki0": 2.0, "Kd0": 0.01}
     for omega2, omega1 in rng.uniform(0.0, 40.0, size=(200, 2)):
-        common = {"omega_ref": 34.9, "omega2": omega2, "omega1": omega1, "h": H,
-                  "k_sync": 0.2, "tau_de": 0.01}
+        common = {
+            "omega_ref": 34.9,
+            "omega2": omega2,
+            "omega1": omega1,
+            "h": H,
+            "k_sync": 0.2,
+            "tau_de": 0.01,
+        }
         step = fuzzy_pid_step(state, **common, **k0, **FUZZY)
         gains = fuzzy_gains(-step.e, -step.de, **FUZZY, **k0)
         assert step.gains == gains
@@ -162,8 +196,9 @@ def test_fuzzy_pid_step_is_the_pid_core_with_the_scheduled_gains():
 def test_a_slow_joint_falls_on_the_nb_row():
     # Joint II far below the setpoint: d = -e <= -3/q_e, dd = 0 on the first step: row NB,
     # column Z of Table 1 (PM, NM, NB) dominates: more Kp, less Ki (the paper's rule 1).
-    step = fuzzy_pid_step(PidState(), omega_ref=34.9, omega2=0.0, omega1=0.0, h=H,
-                          Kp0=1.0, Ki0=1.0, Kd0=1.0, **FUZZY)
+    step = fuzzy_pid_step(
+        PidState(), omega_ref=34.9, omega2=0.0, omega1=0.0, h=H, Kp0=1.0, Ki0=1.0, Kd0=1.0, **FUZZY
+    )
     y = fuzzy.infer(-3.0, 0.0)
     assert step.gains.dKp == FUZZY["s_Kp"] * y[0] and y[0] > 1.9
     assert step.gains.dKi == FUZZY["s_Ki"] * y[1] and y[1] < -1.9
@@ -179,14 +214,34 @@ def test_state_round_trips_through_json():
 
 
 def test_validation_names_every_bad_parameter():
-    good = {"Kp0": -5.0, "Ki0": 0.0, "Kd0": 1.0, "u_max": 24.0, "k_sync": 0.0, "tau_de": 0.0,
-            "q_e": 0.0, "q_de": 1.0, "s_Kp": -1.0, "s_Ki": 2.0, "s_Kd": 0.0}
+    good = {
+        "Kp0": -5.0,
+        "Ki0": 0.0,
+        "Kd0": 1.0,
+        "u_max": 24.0,
+        "k_sync": 0.0,
+        "tau_de": 0.0,
+        "q_e": 0.0,
+        "q_de": 1.0,
+        "s_Kp": -1.0,
+        "s_Ki": 2.0,
+        "s_Kd": 0.0,
+    }
     assert validate_fuzzy_pid_parameters(good) == []
-    bad = {"Kp0": math.nan, "Ki0": "x", "u_max": 0.0, "k_sync": -1.0, "tau_de": -0.1,
-           "q_e": -1.0, "q_de": math.inf, "s_Kd": math.inf, "gain": 1.0}
+    bad = {
+        "Kp0": math.nan,
+        "Ki0": "x",
+        "u_max": 0.0,
+        "k_sync": -1.0,
+        "tau_de": -0.1,
+        "q_e": -1.0,
+        "q_de": math.inf,
+        "s_Kd": math.inf,
+        "gain": 1.0,
+    }
     problems = validate_fuzzy_pid_parameters(bad)
     assert len(problems) == len(bad)
-    for name, problem in zip(bad, problems):
+    for name, problem in zip(bad, problems, strict=True):
         assert problem.startswith(name)
     assert validate_parameters({"u_max": math.nan}) == ["u_max = nan: must be finite and > 0"]
     assert validate_parameters({"q_e": 1.0}) == ["q_e: unknown parameter"]  # not a PID one
