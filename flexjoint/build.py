@@ -66,6 +66,8 @@ UNITS: dict[str, dict[str, str]] = {
     "V/(rad/s)": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
     "V/rad": {"kg": "1", "m": "2", "s": "-3", "A": "-1", "rad": "-1"},
     "V.s2/rad": {"kg": "1", "m": "2", "s": "-1", "A": "-1", "rad": "-1"},
+    "s/rad": {"s": "1", "rad": "-1"},
+    "s2/rad": {"s": "2", "rad": "-1"},
     "rad/s2": {"rad": "1", "s": "-2"},
 }
 
@@ -112,7 +114,26 @@ def _plant_spec() -> FmuSpec:
                    variables.VARIABLES, variables.START_VALUES, parameters.validate)
 
 
-SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {"FlexibleJointPlant": _plant_spec}
+def _pid_spec() -> FmuSpec:
+    from controller_src import pid, variables
+
+    return FmuSpec("PID", ("controller_src",), "controller_src.fmu_slave",
+                   variables.PID_VARIABLES, variables.PID_DEFAULTS, pid.validate_parameters)
+
+
+def _fuzzy_pid_spec() -> FmuSpec:
+    from controller_src import fuzzy_pid, variables
+
+    return FmuSpec("FuzzyPID", ("controller_src",), "controller_src.fmu_slave",
+                   variables.FUZZY_VARIABLES, variables.FUZZY_DEFAULTS,
+                   fuzzy_pid.validate_fuzzy_pid_parameters)
+
+
+SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {
+    "FlexibleJointPlant": _plant_spec,
+    "FuzzyPID": _fuzzy_pid_spec,
+    "PID": _pid_spec,
+}
 """Every FMU that ``flexjoint build`` makes, by model name."""
 
 

@@ -158,8 +158,20 @@ class TableSlave(Fmi2Slave):
             elif entry[2] == "fixed" and self._phase not in ("instantiated", "initialization"):
                 self._log_error(f"setReal: fixed parameter '{entry[0]}' cannot change after "
                                 "initialization (set it before fmi2ExitInitializationMode)")
+            elif entry[2] == "tunable" and self._phase == "stepping":
+                self._retune(entry[0], float(value))
             else:
                 setattr(self, entry[0], float(value))
+
+    def _retune(self, name: str, value: float) -> None:
+        """Change a tunable parameter while stepping; an impossible value is refused."""
+        old = getattr(self, name)
+        setattr(self, name, value)
+        problems = self._check_parameters()
+        if problems:
+            setattr(self, name, old)
+            self._log_error(f"setReal: {name} = {value!r} refused, it stays {old!r}: "
+                            + "; ".join(problems))
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """Get variables; an unknown reference is logged and read as NaN."""

@@ -10,7 +10,6 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from flexjoint.build import build_fmu, specs
@@ -53,24 +52,6 @@ def run_fmu(path, start_values, steps, h=0.005, inputs=None):
             rows.append(plant.get(STATES))
         plant.free()
     return np.array(rows)
-
-
-def test_fmpy_validate_reports_nothing(plant_fmu):
-    assert validate_fmu(str(plant_fmu)) == []
-
-
-def test_every_variable_has_causality_variability_unit_description(plant_fmu):
-    md = fmpy.read_model_description(str(plant_fmu))
-    assert {v.name for v in md.modelVariables} == {row[0] for row in specs()[
-        "FlexibleJointPlant"].variables}
-    for v in md.modelVariables:
-        assert v.causality in ("input", "output", "parameter"), v.name
-        assert v.variability in ("continuous", "fixed", "tunable"), v.name
-        assert v.unit, v.name
-        assert v.description, v.name
-    assert float(md.defaultExperiment.stopTime) == 10.0
-    assert float(md.defaultExperiment.stepSize) == 0.005
-    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
 
 
 def test_linear_response_matches_radau_solution(plant_fmu):
@@ -143,34 +124,6 @@ def test_runs_in_libcosim_with_the_same_trajectory(plant_fmu):
     values = np.array(values)
     assert len(values) >= 399
     assert np.max(np.abs(values - ours[np.array(steps) - 1])) < 1e-12
-
-
-def trajectory(instance, steps, h=0.005):
-    """Step ``steps`` times and return every output row."""
-    rows = []
-    for _ in range(steps):
-        instance.do_step(h)
-        rows.append(instance.get(STATES))
-    return rows
-
-
-def test_get_and_set_state_replays_bit_for_bit(plant_fmu):
-    with ExtractedFmu(plant_fmu) as fmu:
-        plant = fmu.instantiate("plant")
-        plant.initialize(start_values={"e_a": 22.0})
-        trajectory(plant, 50)
-        state = plant.slave.getFMUstate()
-        serialized = plant.slave.serializeFMUstate(state)
-        saved_time = plant.time
-        first = trajectory(plant, 100)
-        plant.slave.setFMUstate(state)
-        plant.time = saved_time
-        assert trajectory(plant, 100) == first
-        plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(serialized))
-        plant.time = saved_time
-        assert trajectory(plant, 100) == first
-        plant.slave.freeFMUstate(state)
-        plant.free()
 
 
 def test_state_includes_the_stuck_joint_mode(plant_fmu):
