@@ -13,6 +13,7 @@ import importlib
 import io
 import random
 import sys
+import tempfile
 import timeit
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -141,11 +142,34 @@ def main() -> int:
     inputs = random_inputs()
     engine_ok = print_engine_report(benchmark_engine(inputs), len(inputs))
 
-    # ---------------------------------------------------------------------------------------
-    # FMU step benchmark: its own function and call go here (added with the FMU shells).
-    # ---------------------------------------------------------------------------------------
-
+    print_fmu_report(*benchmark_fmu_step())
     return 0 if engine_ok else 1
+
+
+def benchmark_fmu_step() -> tuple[float, float]:
+    """Seconds per step through fmpy of the FuzzyPID FMU and of a pass-through FMU (3 in, 1 out)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from passthrough import build_passthrough, fmu_step_cost
+
+    from flexjoint.build import build_fmu, specs
+
+    measured = {"omega_ref": 34.906585, "omega2": 30.0, "omega1": 31.0}
+    with tempfile.TemporaryDirectory() as tmp:
+        fuzzy_fmu = build_fmu(specs()["FuzzyPID"], Path(tmp))
+        trivial = build_passthrough(Path(tmp), inputs=3, outputs=1)
+        fuzzy_cost = fmu_step_cost(fuzzy_fmu, measured, ["e_a"])
+        trivial_cost = fmu_step_cost(trivial, dict(zip(("u0", "u1", "u2"), measured.values())),
+                                     ["y0"])
+    return fuzzy_cost, trivial_cost
+
+
+def print_fmu_report(fuzzy_cost: float, trivial_cost: float) -> None:
+    """Print the FMU step costs and their ratio (target <= 2)."""
+    ratio = fuzzy_cost / trivial_cost
+    print("FuzzyPID FMU step through fmpy (setReal 3 inputs, doStep, getReal e_a)")
+    print(f"  FuzzyPID   : {fuzzy_cost * 1e6:10.2f} us per step")
+    print(f"  pass-through: {trivial_cost * 1e6:9.2f} us per step")
+    print(f"  ratio      : {ratio:10.2f} (target <= 2: {'met' if ratio <= 2 else 'MISSED'})")
 
 
 if __name__ == "__main__":

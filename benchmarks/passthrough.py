@@ -41,3 +41,38 @@ def build_passthrough(out_dir: Path, inputs: int, outputs: int,
         script = Path(tmp) / f"{name}.py"
         script.write_text(TEMPLATE.format(name=name, inputs=inputs, outputs=outputs))
         return Path(FmuBuilder.build_FMU(script, dest=out_dir))
+
+
+def fmu_step_cost(path: Path, inputs: dict[str, float], outputs: list[str], h: float = 0.005,
+                  steps: int = 2000, repeats: int = 5) -> float:
+    """Seconds per co-simulation step through fmpy, as a master makes it.
+
+    One step is ``setReal`` of ``inputs``, ``doStep``, ``getReal`` of ``outputs``; the figure
+    is the best over ``repeats`` fresh instances of ``steps`` steps each.
+    """
+    import timeit
+
+    from flexjoint.fmi_host import ExtractedFmu
+
+    with ExtractedFmu(path) as fmu:
+        best = float("inf")
+        for _ in range(repeats):
+            inst = fmu.instantiate("bench")
+            inst.initialize()
+            cycle = _cycle(inst.slave, inst.refs(list(inputs)), list(inputs.values()),
+                           inst.refs(outputs), h)
+            best = min(best, timeit.timeit(cycle, number=steps) / steps)
+            inst.free()
+    return best
+
+
+def _cycle(slave, in_refs: list[int], values: list[float], out_refs: list[int], h: float):
+    clock = [0.0]
+
+    def cycle() -> None:
+        slave.setReal(in_refs, values)
+        slave.doStep(clock[0], h)
+        slave.getReal(out_refs)
+        clock[0] += h
+
+    return cycle

@@ -19,41 +19,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
-from passthrough import build_passthrough
+from passthrough import build_passthrough, fmu_step_cost
 
 from flexjoint.build import build_fmu, specs
-from flexjoint.fmi_host import ExtractedFmu
 from plant_src.core import PlantIntegrator, build_model
 
 STEPS = 2000
 REPEATS = 5
 H = 0.005
-
-
-def fmu_step_cost(path: Path, input_name: str, output_names: list[str]) -> float:
-    """Seconds per (setReal, doStep, getReal) cycle, best of REPEATS runs of STEPS steps."""
-    with ExtractedFmu(path) as fmu:
-        best = float("inf")
-        for _ in range(REPEATS):
-            inst = fmu.instantiate("bench")
-            inst.initialize()
-            cycle = _cycle(inst.slave, inst.refs([input_name]), inst.refs(output_names))
-            best = min(best, timeit.timeit(cycle, number=STEPS) / STEPS)
-            inst.free()
-    return best
-
-
-def _cycle(slave, in_ref: list[int], out_refs: list[int]):
-    """One co-simulation step as a master makes it: set the input, step, get the outputs."""
-    clock = [0.0]
-
-    def cycle() -> None:
-        slave.setReal(in_ref, [22.0])
-        slave.doStep(clock[0], H)
-        slave.getReal(out_refs)
-        clock[0] += H
-
-    return cycle
 
 
 def core_step_cost() -> float:
@@ -71,8 +44,9 @@ def main() -> None:
         plant = build_fmu(specs()["FlexibleJointPlant"], Path(tmp))
         trivial = build_passthrough(Path(tmp), inputs=1, outputs=5)
         states = ["theta1", "omega1", "theta2", "omega2", "i_d"]
-        plant_cost = fmu_step_cost(plant, "e_a", states)
-        trivial_cost = fmu_step_cost(trivial, "u0", [f"y{k}" for k in range(5)])
+        plant_cost = fmu_step_cost(plant, {"e_a": 22.0}, states, H, STEPS, REPEATS)
+        trivial_cost = fmu_step_cost(trivial, {"u0": 22.0}, [f"y{k}" for k in range(5)], H,
+                                     STEPS, REPEATS)
     core_cost = core_step_cost()
     print(f"plant FMU step through fmpy   : {plant_cost * 1e6:8.2f} us")
     print(f"trivial FMU step through fmpy : {trivial_cost * 1e6:8.2f} us")

@@ -1,0 +1,141 @@
+"""The closed loop of a controller core and the plant core, stepped together in one process.
+
+This is exactly the master's ``gauss-seidel`` run of the controller FMU and the plant FMU
+(the command computed from the outputs at ``t`` acts on ``[t, t + h)``), without FMI in
+between: the same core functions, the same arithmetic.  The tuner uses it to run thousands
+of candidate controllers quickly, and the loop FMU ``FlexibleJointLoop`` bundles it; a test
+holds it against the master's run of the FMUs.
+
+It imports the cores from the repository (package ``flexjoint``) or, inside an FMU, from
+the bundle beside it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+if __package__ == "flexjoint":  # the repository
+    from controller_src.fuzzy_pid import fuzzy_pid_step
+    from controller_src.pid import PidState, pid_step
+    from plant_src.core import PlantIntegrator, build_model
+else:  # inside an FMU bundle: this module sits beside plant_src/ and controller_src/
+    from .controller_src.fuzzy_pid import fuzzy_pid_step
+    from .controller_src.pid import PidState, pid_step
+    from .plant_src.core import PlantIntegrator, build_model
+
+__all__ = ["CONTROLLERS", "LOOP_RECORD", "ClosedLoop", "LoopStep", "simulate_loop"]
+
+CONTROLLERS = ("FuzzyPID", "PID")
+LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")
+"""The signals :func:`simulate_loop` records, after ``time``."""
+
+
+@dataclass(frozen=True)
+class LoopStep:
+    """What one loop step produced: the command and gains in force over the step."""
+
+    e_a: float
+    gains: tuple[float, float, float, float, float, float]  # dKp, dKi, dKd, Kp, Ki, Kd
+
+
+@dataclass
+class ClosedLoop:
+    """Controller core + plant core, stepped in gauss-seidel order at a fixed step ``h``.
+
+    Parameters
+    ----------
+    controller : {"FuzzyPID", "PID"}
+        Which controller core.
+    controller_params : mapping
+        Its parameters, named as in the FMU (``Kp0``, ``k_sync``, ``q_e``, ...).
+    plant_params : mapping, optional
+        Plant parameters overriding the defaults.
+    """
+
+    controller: str
+    controller_params: Mapping[str, float]
+    plant_params: Mapping[str, float] = field(default_factory=dict)
+    plant: PlantIntegrator = field(init=False)
+    state: PidState = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"unknown controller {self.controller!r} (known: {CONTROLLERS})")
+        self.plant = PlantIntegrator(build_model(self.plant_params))
+        self.state = PidState()
+        self._params = dict(self.controller_params)
+
+    def reset(self) -> None:
+        """Back to rest: plant at rest, controller state cleared."""
+        self.plant.reset()
+        self.state = PidState()
+
+    def step(self, omega_ref: float, tau_d2: float, h: float,
+             measured_omega2: float | None = None) -> LoopStep:
+        """One communication step: the controller samples, then the plant moves by ``h``.
+
+        ``measured_omega2`` replaces the plant's speed seen by the controller (noise).
+        """
+        z = self.plant.z
+        omega1, omega2 = float(z[1]), float(z[3])
+        seen = omega2 if measured_omega2 is None else measured_omega2
+        p = self._params
+        common = {"omega_ref": omega_ref, "omega2": seen, "omega1": omega1, "h": h,
+                  "k_sync": p["k_sync"], "u_max": p["u_max"], "tau_de": p["tau_de"]}
+        if self.controller == "FuzzyPID":
+            out = fuzzy_pid_step(self.state, Kp0=p["Kp0"], Ki0=p["Ki0"], Kd0=p["Kd0"],
+                                 q_e=p["q_e"], q_de=p["q_de"], s_Kp=p["s_Kp"],
+                                 s_Ki=p["s_Ki"], s_Kd=p["s_Kd"], **common)
+            gains = tuple(out.gains)
+        else:
+            out = pid_step(self.state, Kp=p["Kp0"], Ki=p["Ki0"], Kd=p["Kd0"], **common)
+            gains = (0.0, 0.0, 0.0, p["Kp0"], p["Ki0"], p["Kd0"])
+        self.state = out.state
+        self.plant.step(out.u, tau_d2, h)
+        return LoopStep(out.u, gains)
+
+
+def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,
+                  disturbances: Sequence[tuple[float, float]] = (),
+                  measurement_noise: np.ndarray | None = None) -> np.ndarray:
+    """Run the loop from rest; return a structured array ``time`` + :data:`LOOP_RECORD`.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Reset before the run.
+    omega_ref : float
+        Setpoint of joint II (rad/s), held from t = 0.
+    stop_time, h : float
+        Length of the run and communication step (s).
+    disturbances : sequence of (time, tau_d2)
+        Steps of ``tau_d2``: from ``time`` on it takes the value.
+    measurement_noise : ndarray, optional
+        Added to the speed of joint II that the controller sees, one value per step.
+
+    Returns
+    -------
+    ndarray
+        Row k holds the plant at ``t_k = k h`` and the command applied on ``[t_k, t_k+h)``
+        (the last row repeats the last command), as the master records.
+    """
+    loop.reset()
+    steps = round(stop_time / h)
+    events = sorted(disturbances)
+    tau, e_a, gains = 0.0, 0.0, (0.0,) * 6
+    rows = []
+    for k in range(steps + 1):
+        t = k * h
+        while events and events[0][0] <= t + 1e-9 * h:
+            tau = events.pop(0)[1]
+        z = loop.plant.z
+        omega1, omega2 = float(z[1]), float(z[3])
+        if k < steps:
+            seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
+            out = loop.step(omega_ref, tau, h, measured_omega2=seen)
+            e_a, gains = out.e_a, out.gains
+        rows.append((t, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
+    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])
