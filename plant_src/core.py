@@ -49,7 +49,8 @@ _OMEGA = (1, 3)  # index of omega1, omega2 in x
 _THETA = (0, 2)
 _MAX_EVENTS_PER_STEP = 32  # bounds the work of a step; real runs see a handful per run
 _SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
-_BISECTIONS = 60  # halvings of the event bracket (to below 1e-15 of the step)
+_BISECTIONS = 60  # most root-finding iterations per event
+_ROOT_TOL = 1e-13  # s: width of the bracket around an event time
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
 
 
@@ -147,6 +148,7 @@ class PlantIntegrator:
         self.model = model
         self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
         self._cached_step = 0.0
+        self._scan_cache: dict[tuple[bool, bool, float], np.ndarray] = {}
         self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
         ab = np.hstack([model.a, model.b])
         self._ab = ab
@@ -306,7 +308,13 @@ class PlantIntegrator:
     def _first_event(self, t: float) -> float | None:
         """Time of the first mode change within ``(0, t]``, or None when there is none."""
         dt = t / _SCAN_POINTS
-        pg, _ = self._exact_matrices(self.modes[0] == 0, self.modes[1] == 0, dt)
+        key = (self.modes[0] == 0, self.modes[1] == 0, dt)
+        pg = self._scan_cache.get(key)
+        if pg is None:
+            pg = self._exact_matrices(key[0], key[1], dt)[0]
+            if len(self._scan_cache) > 64:
+                self._scan_cache.clear()
+            self._scan_cache[key] = pg
         z = self.z.copy()
         for k in range(1, _SCAN_POINTS + 1):
             z[:5] = pg @ z
@@ -314,14 +322,41 @@ class PlantIntegrator:
                 return self._bisect((k - 1) * dt, k * dt)
         return None
 
+    def _guard_floor(self, x: np.ndarray) -> float:
+        """The smallest guard value at state ``x``: continuous, and below zero once crossed."""
+        torques = self._torque_z[:, :5] @ x + self._torque_z[:, 5:] @ self.z[5:]
+        values = []
+        for j in self._frictional:
+            m = self.modes[j]
+            values.append(m * x[_OMEGA[j]] if m != 0 else
+                          self.model.friction[j] - abs(torques[j]))
+        return float(min(values))
+
     def _bisect(self, lo: float, hi: float) -> float:
-        """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``."""
+        """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``.
+
+        Illinois (regula falsi with halving) on the smallest guard, kept inside the bracket
+        and falling back to bisection, until the bracket is below ``_ROOT_TOL`` seconds.
+        """
+        g_lo = self._guard_floor(self._propagate(lo) if lo > 0.0 else self.z[:5])
+        g_hi = self._guard_floor(self._propagate(hi))
+        side = 0
         for _ in range(_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if mid <= lo or mid >= hi:
+            width = hi - lo
+            if width <= _ROOT_TOL:
                 break
-            if self._crossed(self._propagate(mid)):
-                hi = mid
+            c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else lo + 0.5 * width
+            if not lo + 0.01 * width < c < hi - 0.01 * width:
+                c = lo + 0.5 * width
+            x = self._propagate(c)
+            if self._crossed(x):
+                hi, g_hi = c, self._guard_floor(x)
+                if side == -1:
+                    g_lo *= 0.5
+                side = -1
             else:
-                lo = mid
+                lo, g_lo = c, self._guard_floor(x)
+                if side == 1:
+                    g_hi *= 0.5
+                side = 1
         return hi
