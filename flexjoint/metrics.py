@@ -1,0 +1,182 @@
+"""Figures of merit of a speed response against its setpoint (DESIGN.md, metrics.json).
+
+All functions take the sampled response ``y`` at times ``t`` and the setpoint ``r`` (SI,
+non-zero; percentages are of ``|r|``).  Crossing times are interpolated linearly between
+samples.  A time that does not exist (the response never rises, never settles) is None,
+which ``metrics.json`` writes as ``null``.
+
+The step part of a run is ``[start, first event)`` (the whole run without events): rise,
+overshoot, settling and steady-state error are measured there.  After a disturbance (a step
+event or the start of noise) come ``recovery_time_s`` and ``max_deviation_pct``; after the
+start of noise, ``rms_deviation_pct``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["BAND", "METRIC_NAMES", "disturbance_metrics", "noise_metrics", "response_metrics",
+           "settle_time", "step_metrics"]
+
+BAND = 0.02
+"""Half-width of the settling band, a fraction of the setpoint (+-2 %)."""
+
+METRIC_NAMES = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
+                "iae", "recovery_time_s", "max_deviation_pct", "rms_deviation_pct")
+"""Every metric a run may report, in table order."""
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, float | None]:
+    """Rise (10-90 %), overshoot, settling (+-2 %) and steady-state error of a step.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Times (s) and response of the step part of the run; ``t[0]`` is the step's time.
+    r : float
+        The setpoint, non-zero.
+
+    Returns
+    -------
+    dict
+        ``overshoot_pct`` (0 when the response stays below ``r``), ``rise_time_s`` (from
+        10 % to 90 % of the way from ``y[0]`` to ``r``), ``settling_time_s`` (from ``t[0]``
+        to the last entry into +-2 % of ``r``; None when outside at the end) and
+        ``steady_state_error_pct`` (``|r - mean(y)|`` over the last 10 % of the part).
+    """
+    sign = math.copysign(1.0, r)
+    overshoot = max(0.0, float(np.max(sign * (y - r)))) / abs(r) * 100.0
+    low = _first_crossing(t, sign * y, sign * (y[0] + 0.1 * (r - y[0])))
+    high = _first_crossing(t, sign * y, sign * (y[0] + 0.9 * (r - y[0])))
+    rise = high - low if low is not None and high is not None else None
+    entry = settle_time(t, y, r)
+    tail = y[t >= t[0] + 0.9 * (t[-1] - t[0])]
+    return {
+        "overshoot_pct": overshoot,
+        "rise_time_s": rise,
+        "settling_time_s": entry - t[0] if entry is not None else None,
+        "steady_state_error_pct": abs(r - float(np.mean(tail))) / abs(r) * 100.0,
+    }
+
+
+def disturbance_metrics(t: np.ndarray, y: np.ndarray, r: float, t_event: float
+                        ) -> dict[str, float | None]:
+    """Recovery from a disturbance at ``t_event``, and the largest deviation after it.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Times (s) and response of the whole run.
+    r : float
+        The setpoint, non-zero.
+    t_event : float
+        When the disturbance starts, s.
+
+    Returns
+    -------
+    dict
+        ``recovery_time_s``: from ``t_event`` until ``y`` re-enters +-2 % of ``r`` for good
+        (0 when it never leaves; None when outside at the end); ``max_deviation_pct``: the
+        largest ``|y - r|`` from ``t_event`` on.
+    """
+    after = t >= t_event - 1e-9
+    entry = settle_time(t[after], y[after], r)
+    return {
+        "recovery_time_s": max(0.0, entry - t_event) if entry is not None else None,
+        "max_deviation_pct": float(np.max(np.abs(y[after] - r))) / abs(r) * 100.0,
+    }
+
+
+def noise_metrics(t: np.ndarray, y: np.ndarray, r: float, t_noise: float) -> dict[str, float]:
+    """RMS deviation from the setpoint after noise starts, as a percentage of ``|r|``.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Times (s) and response of the whole run.
+    r : float
+        The setpoint, non-zero.
+    t_noise : float
+        When the noise starts, s.
+
+    Returns
+    -------
+    dict
+        ``rms_deviation_pct``.
+    """
+    after = t >= t_noise - 1e-9
+    rms = math.sqrt(float(np.mean((y[after] - r) ** 2)))
+    return {"rms_deviation_pct": rms / abs(r) * 100.0}
+
+
+def response_metrics(t: np.ndarray, y: np.ndarray, r: float, disturbance: float | None = None,
+                     noise: float | None = None) -> dict[str, float | None]:
+    """Every metric of a run: step part, IAE, and those of its disturbance and noise.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Times (s) and response of the whole run.
+    r : float
+        The setpoint, non-zero.
+    disturbance : float, optional
+        Time of the first event (a step or the start of noise), s; it ends the step part.
+    noise : float, optional
+        When noise starts, s.
+
+    Returns
+    -------
+    dict
+        The step metrics, ``iae`` (integral of ``|r - y|`` over the run, trapezoidal), and,
+        with a disturbance, ``recovery_time_s`` and ``max_deviation_pct``; with noise,
+        ``rms_deviation_pct``.
+    """
+    step_part = t < disturbance - 1e-9 if disturbance is not None else np.ones(len(t), bool)
+    result = step_metrics(t[step_part], y[step_part], r)
+    error = np.abs(r - y)
+    result["iae"] = float(np.sum(0.5 * (error[1:] + error[:-1]) * np.diff(t)))
+    if disturbance is not None:
+        result.update(disturbance_metrics(t, y, r, disturbance))
+    if noise is not None:
+        result.update(noise_metrics(t, y, r, noise))
+    return result
+
+
+def settle_time(t: np.ndarray, y: np.ndarray, r: float) -> float | None:
+    """The time of the last entry of ``y`` into +-2 % of ``r`` (None when outside at the end).
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Times (s) and response.
+    r : float
+        The setpoint, non-zero.
+
+    Returns
+    -------
+    float or None
+        ``t[0]`` when ``y`` never leaves the band; the interpolated crossing of the band edge
+        after the last sample outside it; None when the last sample is outside.
+    """
+    deviation = np.abs(y - r) - BAND * abs(r)
+    outside = np.flatnonzero(deviation > 0)
+    if len(outside) == 0:
+        return float(t[0])
+    k = int(outside[-1])
+    if k == len(t) - 1:
+        return None
+    d0, d1 = deviation[k], deviation[k + 1]
+    return float(t[k] + (t[k + 1] - t[k]) * d0 / (d0 - d1))
+
+
+def _first_crossing(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
+    above = np.flatnonzero(y >= level)
+    if len(above) == 0:
+        return None
+    k = int(above[0])
+    if k == 0:
+        return float(t[0])
+    y0, y1 = y[k - 1], y[k]
+    return float(t[k - 1] + (t[k] - t[k - 1]) * (level - y0) / (y1 - y0))

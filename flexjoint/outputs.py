@@ -1,0 +1,166 @@
+"""Writing a scenario's results: ``RUN.csv`` per run, ``metrics.json`` and PNG plots.
+
+Writing is atomic.  Everything is written into a staging folder beside the output folder;
+a new output folder then appears by one rename, and in an existing one each file is
+replaced by ``os.replace``.  A failed or interrupted write removes the staging folder, so no
+partial file or folder is left behind.
+
+Plots follow the shipped scenarios' names (DESIGN.md): ``speed.png`` shows the speed of joint
+II, ``plant.omega2`` (or the scenario's metrics output), in deg/s for every run (with
+``plant.omega1`` dashed when there is one run), ``voltage.png`` the voltage ``plant.e_a``,
+``gains.png`` the gains ``controller.Kp/Ki/Kd`` of the runs that have them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fmpy.util import write_csv
+
+from .runner import RunResult, metrics_document
+from .scenario import Scenario
+
+__all__ = ["write_results"]
+
+GAINS = ("Kp", "Ki", "Kd")
+
+
+def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[Path]:
+    """Write the CSVs, ``metrics.json`` and the plots of a scenario into ``folder``.
+
+    Parameters
+    ----------
+    folder : Path
+        The output folder (created with its parents when missing).
+    scenario : Scenario
+        The scenario that ran.
+    results : sequence of RunResult
+        Its runs.
+
+    Returns
+    -------
+    list of Path
+        The files written, in ``folder``.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    try:
+        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the results are not
+        names = _write_all(staging, scenario, results)
+        if folder.exists():
+            for name in names:
+                os.replace(staging / name, folder / name)
+            staging.rmdir()
+        else:
+            os.replace(staging, folder)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return [folder / name for name in names]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write_all(staging: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[str]:
+    names = []
+    for result in results:
+        name = f"{result.run.name}.csv"
+        write_csv(staging / name, result.rows)
+        names.append(name)
+    (staging / "metrics.json").write_text(
+        json.dumps(_json_ready(metrics_document(scenario, results)), indent=2) + "\n")
+    names.append("metrics.json")
+    names += _plots(staging, scenario, results)
+    return names
+
+
+def _json_ready(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _plots(staging: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    speed = scenario.metrics_output or "plant.omega2"
+    speeds = [speed, "plant.omega1"] if len(results) == 1 else [speed]
+    plots = (("speed.png", speeds, "speed [deg/s]", math.degrees),
+             ("voltage.png", ["plant.e_a"], "armature voltage e_a [V]", None))
+    for file_name, columns, label, scale in plots:
+        if _plot(plt, staging / file_name, scenario, results, columns, label, scale):
+            names.append(file_name)
+    if _gains_plot(plt, staging / "gains.png", scenario, results):
+        names.append("gains.png")
+    return names
+
+
+def _plot(plt: Any, path: Path, scenario: Scenario, results: Sequence[RunResult],
+          columns: list[str], label: str, scale: Any) -> bool:
+    present = [(r, c) for r in results for c in columns if c in r.rows.dtype.names]
+    if not present:
+        return False
+    figure, axes = plt.subplots(figsize=(8, 4.5))
+    factor = scale(1.0) if scale else 1.0
+    for result, column in present:
+        label_of = result.run.label if column == columns[0] else f"{result.run.label}: {column}"
+        axes.plot(result.rows["time"], result.rows[column] * factor, label=label_of,
+                  linestyle="-" if column == columns[0] else "--",
+                  drawstyle="steps-pre" if column.endswith(".e_a") else "default")
+    if scale and scenario.setpoint is not None:
+        axes.axhline(scenario.setpoint.value * factor, color="grey", linestyle=":",
+                     label="setpoint")
+    _finish(plt, figure, axes, path, scenario, label)
+    return True
+
+
+def _gains_plot(plt: Any, path: Path, scenario: Scenario, results: Sequence[RunResult]
+                ) -> bool:
+    with_gains = [r for r in results if f"controller.{GAINS[0]}" in r.rows.dtype.names]
+    if not with_gains:
+        return False
+    figure, all_axes = plt.subplots(len(GAINS), 1, figsize=(8, 7), sharex=True)
+    for axes, gain in zip(all_axes, GAINS):
+        for result in with_gains:
+            column = f"controller.{gain}"
+            if column in result.rows.dtype.names:
+                axes.plot(result.rows["time"], result.rows[column], label=result.run.label)
+        axes.set_ylabel(gain)
+        axes.grid(True, alpha=0.3)
+    all_axes[0].legend(loc="best")
+    all_axes[0].set_title(f"{scenario.name}: controller gains")
+    all_axes[-1].set_xlabel("time [s]")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
+
+
+def _finish(plt: Any, figure: Any, axes: Any, path: Path, scenario: Scenario,
+            label: str) -> None:
+    axes.set_xlabel("time [s]")
+    axes.set_ylabel(label)
+    axes.set_title(scenario.name)
+    axes.grid(True, alpha=0.3)
+    axes.legend(loc="best")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

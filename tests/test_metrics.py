@@ -1,0 +1,63 @@
+"""Metrics against responses whose figures are known in closed form."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flexjoint.metrics import response_metrics, settle_time, step_metrics
+
+TAU, R = 0.1, 30.0
+T = np.linspace(0.0, 2.0, 200_001)
+
+
+def test_first_order_step() -> None:
+    y = R * (1.0 - np.exp(-T / TAU))
+    m = step_metrics(T, y, R)
+    assert m["overshoot_pct"] == 0.0
+    assert m["rise_time_s"] == pytest.approx(TAU * math.log(9.0), rel=1e-6)
+    assert m["settling_time_s"] == pytest.approx(TAU * math.log(50.0), rel=1e-6)
+    assert m["steady_state_error_pct"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_second_order_overshoot() -> None:
+    zeta, wn = 0.3, 20.0
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    y = R * (1 - np.exp(-zeta * wn * T) * (np.cos(wd * T) + zeta / math.sqrt(1 - zeta ** 2)
+                                              * np.sin(wd * T)))
+    m = step_metrics(T, y, R)
+    expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    assert m["overshoot_pct"] == pytest.approx(expected, rel=1e-6)
+    # the last entry into +-2 %: the envelope bound 4/(zeta wn) is an upper bound
+    assert 0.0 < m["settling_time_s"] < 4.0 / (zeta * wn) * 1.1
+
+
+def test_a_negative_setpoint_is_mirrored() -> None:
+    y = -R * (1.0 - np.exp(-T / TAU))
+    assert step_metrics(T, y, -R) == pytest.approx(step_metrics(T, -y, R))
+
+
+def test_never_settling_is_none() -> None:
+    y = R * (1.0 + 0.1 * np.sin(10 * T))
+    assert step_metrics(T, y, R)["settling_time_s"] is None
+    assert settle_time(T, y, R) is None
+
+
+def test_disturbance_recovery_and_deviation() -> None:
+    # at speed, a dip of 10 % at t = 1 decaying with TAU: back within 2 % after TAU ln 5
+    y = np.where(T < 1.0, R, R * (1 - 0.1 * np.exp(-(T - 1.0) / TAU)))
+    m = response_metrics(T, y, R, disturbance=1.0)
+    assert m["recovery_time_s"] == pytest.approx(TAU * math.log(5.0), rel=1e-6)
+    assert m["max_deviation_pct"] == pytest.approx(10.0, rel=1e-9)
+    assert m["overshoot_pct"] == 0.0 and m["settling_time_s"] == 0.0
+    # the jump at t = 1 costs the trapezoid half a sample: 0.5 * 1e-5 s * 3 rad/s
+    assert m["iae"] == pytest.approx(0.1 * R * TAU * (1 - math.exp(-1 / TAU)), abs=2e-5)
+
+
+def test_rms_after_noise() -> None:
+    y = np.where(T < 1.0, R, R + 0.3 * np.sin(2 * math.pi * 50 * T))
+    m = response_metrics(T, y, R, disturbance=1.0, noise=1.0)
+    assert m["rms_deviation_pct"] == pytest.approx(0.3 / math.sqrt(2) / R * 100, rel=1e-3)
+    assert m["recovery_time_s"] == 0.0
