@@ -26,9 +26,12 @@ class _ControllerSlave(TableSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._state = PidState()
+        self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0
 
     def _start(self) -> None:
         self._state = PidState()
+        self.e_a = 0.0
+        self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0  # in force until the first step
 
     def _measured(self, step_size: float) -> dict[str, float]:
         return {"omega_ref": self.omega_ref, "omega2": self.omega2, "omega1": self.omega1,
@@ -52,7 +55,6 @@ class PID(_ControllerSlave):
         """Create the slave with the shipped gains."""
         super().__init__(**kwargs)
         self.description = PID_DESCRIPTION
-        self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0
 
     def _check_parameters(self) -> list[str]:
         return validate_parameters(self.parameter_values())
@@ -74,7 +76,6 @@ class FuzzyPID(_ControllerSlave):
         """Create the slave with the shipped gains and scale factors."""
         super().__init__(**kwargs)
         self.description = FUZZY_DESCRIPTION
-        self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0
 
     def _check_parameters(self) -> list[str]:
         return validate_fuzzy_pid_parameters(self.parameter_values())

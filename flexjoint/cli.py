@@ -41,6 +41,14 @@ def _cmd_step_response(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plot_rules(args: argparse.Namespace) -> int:
+    from .rule_plots import plot_rules
+
+    for path in plot_rules(args.output_dir):
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``flexjoint`` command."""
     parser = argparse.ArgumentParser(
@@ -72,6 +80,17 @@ def build_parser() -> argparse.ArgumentParser:
     step.add_argument("--fmu-dir", type=Path, default=Path("fmus"),
                       help="where the FMUs are (built when missing or outdated)")
     step.set_defaults(func=_cmd_step_response)
+
+    rules = sub.add_parser("plot-rules", help="PNG pictures of Table 1 and the fuzzy sets",
+                           description="Draw the surfaces of the fuzzy outputs over the two "
+                                       "inputs and the membership functions (Fig. 7).")
+    rules.add_argument("-o", "--output-dir", type=Path, default=Path("results/rules"),
+                       help="folder for the PNG files (default: results/rules)")
+    rules.set_defaults(func=_cmd_plot_rules)
+    from .run_command import add_parser as add_run_parser
+    add_run_parser(sub)
+    from .tune_command import add_parser as add_tune_parser
+    add_tune_parser(sub)
     return parser
 
 

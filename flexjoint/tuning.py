@@ -46,13 +46,15 @@ FIXED = {"u_max": 24.0}
 
 @dataclass(frozen=True)
 class TuningCase:
-    """One experiment of the cost: a setpoint step from rest and optional load steps."""
+    """One experiment of the cost: a setpoint step from rest, optional load steps and noise
+    on the measured speed of joint II (one sample per step)."""
 
     omega_ref: float
     stop_time: float
     h: float = 0.005
     disturbances: tuple[tuple[float, float], ...] = ()
     plant_params: Mapping[str, float] = field(default_factory=dict)
+    measurement_noise: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,8 @@ class TuningResult:
 def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) -> float:
     """The documented cost of one case for one parameter set (lower is better)."""
     loop = ClosedLoop(controller, {**FIXED, **params}, case.plant_params)
-    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances)
+    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
+                         case.measurement_noise)
     t, y = rows["time"], rows["omega2"]
     if not np.all(np.isfinite(y)):
         return math.inf

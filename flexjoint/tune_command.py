@@ -1,0 +1,107 @@
+"""``flexjoint tune SCENARIO... --controller FuzzyPID|PID``: tune a controller on scenarios.
+
+Each scenario contributes its runs whose ``controller`` instance is the chosen model: the
+setpoint step from rest, its ``tau_d2`` step events, its plant parameter overrides and its
+measurement noise on ``controller.omega2`` (a realisation with the scenario's PSD and seed).  The cost and the search are those of
+:mod:`flexjoint.tuning`.  The result is a parameter file (``[FuzzyPID]`` or ``[PID]``) that
+``flexjoint build --params`` and scenarios accept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from .errors import UserError
+from .noise import white_noise
+from .params import format_toml
+from .progress import Progress
+from .scenario import Run, Scenario, load_scenario
+from .tuning import BOUNDS, TuningCase, case_cost, tune
+
+__all__ = ["add_parser", "tuning_cases"]
+
+_SUPPORTED_EVENTS = ("plant.tau_d2",)
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``tune`` subcommand to the ``flexjoint`` parser."""
+    parser = subparsers.add_parser(
+        "tune", help="tune a controller's parameters on scenarios",
+        description="Search the controller's parameters by differential evolution on the "
+                    "runs of the scenarios that use it; the cost is ITAE + settling + "
+                    "recovery + 0.5*overshoot% + 0.05*max deviation%.")
+    parser.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO")
+    parser.add_argument("--controller", required=True, choices=sorted(BOUNDS))
+    parser.add_argument("--population", type=int, default=50,
+                        help="members of the population (default 50, the same for both)")
+    parser.add_argument("--generations", type=int, default=40, help="default 40")
+    parser.add_argument("--seed", type=int, default=1, help="default 1")
+    parser.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.toml",
+                        help="parameter file to write (default tuned_<controller>.toml)")
+    parser.set_defaults(func=_cmd_tune)
+    return parser
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    if args.population < 5 or args.generations < 1:
+        raise UserError("--population must be >= 5 and --generations >= 1")
+    cases = [case for path in args.scenarios
+             for case in tuning_cases(load_scenario(path), args.controller)]
+    if not cases:
+        raise UserError(f"no run of {', '.join(map(str, args.scenarios))} uses the "
+                        f"controller {args.controller} (fmus.controller = \"{args.controller}\")")
+    with Progress(args.generations, f"tune {args.controller}") as progress:
+        result = tune(args.controller, cases, population=args.population,
+                      maxiter=args.generations, seed=args.seed,
+                      progress=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"))
+    output = args.output or Path(f"tuned_{args.controller}.toml")
+    header = (f"flexjoint tune --controller {args.controller} --population {args.population} "
+              f"--generations {args.generations} --seed {args.seed}\n"
+              f"scenarios: {' '.join(str(p) for p in args.scenarios)}\n"
+              f"cost {result.cost:.6f} over {len(cases)} case(s), "
+              f"{result.evaluations} evaluations")
+    _write_atomically(output, format_toml({args.controller: result.params}, header))
+    for case_number, case in enumerate(cases, start=1):
+        print(f"case {case_number}: cost {case_cost(args.controller, result.params, case):.4f}")
+    print(f"{output}: {', '.join(f'{k} = {v:.6g}' for k, v in result.params.items())}")
+    return 0
+
+
+def tuning_cases(scenario: Scenario, controller: str) -> list[TuningCase]:
+    """The tuning cases of a scenario's runs that use ``controller``."""
+    if scenario.setpoint is None:
+        raise UserError(f"{scenario.source}: setpoint: tuning needs a [setpoint]")
+    return [_case(scenario, run) for run in scenario.runs
+            if run.fmus.get("controller") == controller]
+
+
+def _case(scenario: Scenario, run: Run) -> TuningCase:
+    source = scenario.source
+    if scenario.start_time != 0.0:
+        raise UserError(f"{source}: start_time: tuning starts from rest at 0")
+    for event in run.steps:
+        if event.variable not in _SUPPORTED_EVENTS:
+            raise UserError(f"{source}: events: a step of {event.variable} cannot be tuned "
+                            f"for (supported: {', '.join(_SUPPORTED_EVENTS)})")
+    plant = {name.split(".", 1)[1]: value for name, value in run.parameters.items()
+             if name.startswith("plant.")}
+    noise = None
+    for event in run.noises:
+        if event.variable != "controller.omega2":
+            raise UserError(f"{source}: events: noise on {event.variable} cannot be tuned for "
+                            "(supported: controller.omega2)")
+        steps = round((scenario.stop_time - scenario.start_time) / scenario.step_size) + 1
+        samples = white_noise(event.psd, scenario.step_size, steps, event.seed)
+        samples[: round(event.start / scenario.step_size)] = 0.0
+        noise = samples if noise is None else noise + samples
+    return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
+                      tuple((e.time, e.value) for e in run.steps), plant, noise)
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)

@@ -1,0 +1,81 @@
+"""The core closed loop against the FMUs, the tuner's budget and its parameter file."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller_src.variables import FUZZY_DEFAULTS, PID_DEFAULTS
+from flexjoint.cli import main
+from flexjoint.closed_loop import ClosedLoop, simulate_loop
+from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.params import load_parameter_file
+from flexjoint.tuning import BOUNDS, TuningCase, case_cost, tune
+
+REF = math.radians(2000.0)
+H = 0.005
+
+
+def fmu_loop(fmu_dir, controller: str, params: dict, steps: int, tau_at: float):
+    """Controller FMU then plant FMU each step (gauss-seidel), written here against fmpy."""
+    with ExtractedFmu(fmu_dir / f"{controller}.fmu") as cfmu, \
+            ExtractedFmu(fmu_dir / "FlexibleJointPlant.fmu") as pfmu:
+        ctrl, plant = cfmu.instantiate("controller"), pfmu.instantiate("plant")
+        ctrl.initialize(start_values={**params, "omega_ref": REF})
+        plant.initialize()
+        rows = []
+        for k in range(steps):
+            omega1, omega2 = plant.get(["omega1", "omega2"])
+            ctrl.set({"omega2": omega2, "omega1": omega1})
+            ctrl.do_step(H)
+            e_a = ctrl.get(["e_a"])[0]
+            plant.set({"e_a": e_a, "tau_d2": -1e-3 if k * H >= tau_at - 1e-12 else 0.0})
+            plant.do_step(H)
+            rows.append((omega1, omega2, e_a))
+        ctrl.free()
+        plant.free()
+    return np.array(rows)
+
+
+@pytest.mark.parametrize(("controller", "params"), [("FuzzyPID", FUZZY_DEFAULTS),
+                                                    ("PID", PID_DEFAULTS)])
+def test_core_loop_equals_the_fmus_in_gauss_seidel_order(fmu_dir, controller, params):
+    steps = 500
+    ours = simulate_loop(ClosedLoop(controller, params), REF, steps * H, H, ((1.5, -1e-3),))
+    theirs = fmu_loop(fmu_dir, controller, params, steps, 1.5)
+    assert np.max(np.abs(ours["omega1"][:steps] - theirs[:, 0])) < 1e-12
+    assert np.max(np.abs(ours["omega2"][:steps] - theirs[:, 1])) < 1e-12
+    assert np.max(np.abs(ours["e_a"][:steps] - theirs[:, 2])) < 1e-12
+
+
+def test_both_controllers_get_the_same_budget_and_the_best_never_worsens():
+    case = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),))
+    results = {c: tune(c, [case], population=6, maxiter=2, seed=3) for c in BOUNDS}
+    assert results["PID"].evaluations == results["FuzzyPID"].evaluations == 6 * 3
+    for controller, result in results.items():
+        assert result.cost == pytest.approx(case_cost(controller, result.params, case))
+        lo_hi = BOUNDS[controller]
+        assert all(lo_hi[n][0] <= v <= lo_hi[n][1] for n, v in result.params.items()
+                   if n in lo_hi)
+
+
+def test_tuned_file_feeds_the_build(tmp_path):
+    out = tmp_path / "pid.toml"
+    assert main(["tune", "scenarios/tune_nominal.toml", "--controller", "PID",
+                 "--population", "5", "--generations", "1", "-o", str(out)]) == 0
+    tuned = load_parameter_file(out)["PID"]
+    assert set(tuned) == set(BOUNDS["PID"]) | {"u_max"}
+    assert main(["build", "--only", "PID", "-o", str(tmp_path), "--params", str(out)]) == 0
+    with ExtractedFmu(tmp_path / "PID.fmu") as fmu:
+        inst = fmu.instantiate("tuned")
+        assert inst.get(["Kp0"]) == [tuned["Kp0"]]
+        inst.free()
+
+
+def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
+    assert main(["tune", "scenarios/id_step_22V.toml", "--controller", "PID",
+                 "-o", str(tmp_path / "x.toml")]) == 2
+    assert "id_step_22V.toml" in capsys.readouterr().err
+    assert not (tmp_path / "x.toml").exists()
