@@ -28,17 +28,22 @@ ParameterSet = dict[str, dict[str, float]]
 """Model name -> parameter name -> value (SI)."""
 
 
-def load_parameter_file(path: str | Path) -> ParameterSet:
-    """Read a parameter file; raise :class:`UserError` naming the file when it cannot be read."""
+def read_toml(path: str | Path, what: str) -> dict:
+    """Parse a TOML file; raise :class:`UserError` naming the file (a ``what`` file) on failure."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise UserError(f"{path}: no such parameter file") from None
+        raise UserError(f"{path}: no such {what} file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read the parameter file ({exc})") from None
+        raise UserError(f"{path}: cannot read the {what} file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: not valid TOML ({exc})") from None
+
+
+def load_parameter_file(path: str | Path) -> ParameterSet:
+    """Read a parameter file; raise :class:`UserError` naming the file when it cannot be read."""
+    data = read_toml(path, "parameter")
     return {name: table for name, table in data.items() if isinstance(table, dict)}
 
 

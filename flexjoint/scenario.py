@@ -9,7 +9,6 @@ once loaded: a value given with a ``unit`` is converted here.
 from __future__ import annotations
 
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +18,7 @@ from .errors import UserError
 from .events import NoiseEvent, StepEvent
 from .master import ORDERINGS
 from .metrics import METRIC_NAMES
+from .params import read_toml
 from .toml_reader import REQUIRED, TableReader, join_key
 
 __all__ = ["NONE", "Run", "Scenario", "Setpoint", "VarRef", "load_scenario", "parse_scenario"]
@@ -146,14 +146,7 @@ def load_scenario(path: str | Path) -> Scenario:
         One line naming the file and the key of every problem found.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{path}: no such scenario file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read the scenario ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "scenario")
     scenario, problems = parse_scenario(data, path)
     if problems:
         raise UserError("; ".join(problems))

@@ -16,36 +16,31 @@ H = 0.005
 GAINS = ["dKp", "dKi", "dKd", "Kp", "Ki", "Kd"]
 
 
-@pytest.fixture()
-def fuzzy(fmu_dir):
-    """An initialized FuzzyPID instance factory; instances are freed afterwards."""
-    with ExtractedFmu(fmu_dir / "FuzzyPID.fmu") as fmu:
+def instance_factory(path):
+    """Yield a function that makes initialized instances of ``path``; free them afterwards."""
+    with ExtractedFmu(path) as fmu:
         made = []
 
         def make(**start):
-            inst = fmu.instantiate(f"fuzzy{len(made)}")
+            inst = fmu.instantiate(f"instance{len(made)}")
             inst.initialize(start_values=start)
             made.append(inst)
             return inst
         yield make
         for inst in made:
             inst.free()
+
+
+@pytest.fixture()
+def fuzzy(fmu_dir):
+    """Initialized FuzzyPID instances, made with the start values given."""
+    yield from instance_factory(fmu_dir / "FuzzyPID.fmu")
 
 
 @pytest.fixture()
 def pid(fmu_dir):
-    """An initialized PID instance factory; instances are freed afterwards."""
-    with ExtractedFmu(fmu_dir / "PID.fmu") as fmu:
-        made = []
-
-        def make(**start):
-            inst = fmu.instantiate(f"pid{len(made)}")
-            inst.initialize(start_values=start)
-            made.append(inst)
-            return inst
-        yield make
-        for inst in made:
-            inst.free()
+    """Initialized PID instances, made with the start values given."""
+    yield from instance_factory(fmu_dir / "PID.fmu")
 
 
 def test_fuzzy_increments_are_the_scaled_engine_outputs(fuzzy):
