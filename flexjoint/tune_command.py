@@ -32,7 +32,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "tune", help="tune a controller's parameters on scenarios",
         description="Search the controller's parameters by differential evolution on the "
                     "runs of the scenarios that use it; the cost is ITAE + settling + "
-                    "recovery + 0.5*overshoot% + 0.05*max deviation%.")
+                    "0.5*overshoot%, + recovery + 0.05*max deviation% with a load step, "
+                    "+ RMS deviation% with noise (see flexjoint.tuning).")
     parser.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO")
     parser.add_argument("--controller", required=True, choices=sorted(BOUNDS))
     parser.add_argument("--population", type=int, default=50,
@@ -98,7 +99,8 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
         samples[: round(event.start / scenario.step_size)] = 0.0
         noise = samples if noise is None else noise + samples
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
-                      tuple((e.time, e.value) for e in run.steps), plant, noise)
+                      tuple((e.time, e.value) for e in run.steps), plant, noise,
+                      run.noise_start())
 
 
 def _write_atomically(path: Path, text: str) -> None:

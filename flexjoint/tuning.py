@@ -4,7 +4,9 @@ The cost of a candidate is summed over tuning cases (a setpoint step from rest, 
 load step later), each simulated with :mod:`flexjoint.closed_loop` (the gauss-seidel loop of
 the FMUs, without FMI):
 
-``J = ITAE + settling_time_s + recovery_time_s + 0.5 * overshoot_pct + 0.05 * max_deviation_pct``
+``J = ITAE + settling_time_s + 0.5 * overshoot_pct``
+``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
+``    + rms_deviation_pct``  (cases with noise on the measured speed, RMS after it starts)
 
 where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
 the times and percentages are those of :mod:`flexjoint.metrics` (a response that never
@@ -55,6 +57,7 @@ class TuningCase:
     disturbances: tuple[tuple[float, float], ...] = ()
     plant_params: Mapping[str, float] = field(default_factory=dict)
     measurement_noise: np.ndarray | None = None
+    noise_start: float | None = None
 
 
 @dataclass(frozen=True)
@@ -75,13 +78,16 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) ->
     t, y = rows["time"], rows["omega2"]
     if not np.all(np.isfinite(y)):
         return math.inf
-    first_event = min((when for when, _ in case.disturbances), default=None)
-    m = response_metrics(t, y, case.omega_ref, disturbance=first_event)
+    load_step = min((when for when, _ in case.disturbances), default=None)
+    first_event = min((w for w in (load_step, case.noise_start) if w is not None), default=None)
+    m = response_metrics(t, y, case.omega_ref, disturbance=first_event, noise=case.noise_start)
     step = t < first_event - 1e-9 if first_event is not None else np.ones(len(t), bool)
     itae = float(np.sum(t[step] * np.abs(case.omega_ref - y[step]))) * case.h / abs(case.omega_ref)
     cost = itae + 0.5 * m["overshoot_pct"] + _time(m["settling_time_s"])
-    if first_event is not None:
+    if load_step is not None:
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
+    if case.noise_start is not None:
+        cost += m["rms_deviation_pct"]
     return cost
 
 
