@@ -23,6 +23,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .errors import UserError
+from .fmu_docs import write_documentation
 from .params import ParameterSet, check_parameter_table, load_parameter_file
 
 __all__ = [
@@ -73,6 +74,9 @@ UNITS: dict[str, dict[str, str]] = {
 
 Table = tuple[tuple[str, str, str, str, str], ...]
 
+_CONTROLLER_EQUATIONS = ("controller_src/fuzzy_pid.py", "controller_src/fuzzy.py",
+                         "controller_src/pid.py")
+
 
 @dataclass(frozen=True)
 class FmuSpec:
@@ -92,6 +96,19 @@ class FmuSpec:
         Parameter defaults, by name.
     validate : callable, optional
         Physical checks of a merged parameter set (returns problems).
+    data_suffixes : tuple of str
+        The files of a core package that are bundled.
+    root_modules : tuple of str
+        Single modules (paths from the repository root) bundled at the bundle's root,
+        beside ``fmi_shell.py`` (the loop FMU's ``flexjoint/closed_loop.py``).
+    description : str
+        One paragraph on the model, for its documentation page.
+    equations : tuple of str
+        Source files (from the repository root) whose docstrings give the model's
+        equations, shown on its documentation page.
+    parts : tuple of str
+        Models whose tables of a parameter file also apply to this FMU (the loop FMU takes
+        ``[FlexibleJointPlant]`` and ``[FuzzyPID]``; its own table wins).
     """
 
     model_name: str
@@ -101,6 +118,10 @@ class FmuSpec:
     defaults: dict[str, float]
     validate: Callable[[dict[str, float]], list[str]] | None = None
     data_suffixes: tuple[str, ...] = field(default=(".py", ".txt"))
+    root_modules: tuple[str, ...] = ()
+    description: str = ""
+    equations: tuple[str, ...] = ()
+    parts: tuple[str, ...] = ()
 
     def parameter_names(self) -> list[str]:
         """The names of the FMU's parameters, in table order."""
@@ -111,14 +132,16 @@ def _plant_spec() -> FmuSpec:
     from plant_src import parameters, variables
 
     return FmuSpec(variables.MODEL_NAME, ("plant_src",), "plant_src.fmu_slave",
-                   variables.VARIABLES, variables.START_VALUES, parameters.validate)
+                   variables.VARIABLES, variables.START_VALUES, parameters.validate,
+                   description=variables.DESCRIPTION, equations=("plant_src/core.py",))
 
 
 def _pid_spec() -> FmuSpec:
     from controller_src import pid, variables
 
     return FmuSpec("PID", ("controller_src",), "controller_src.fmu_slave",
-                   variables.PID_VARIABLES, variables.PID_DEFAULTS, pid.validate_parameters)
+                   variables.PID_VARIABLES, variables.PID_DEFAULTS, pid.validate_parameters,
+                   description=variables.PID_DESCRIPTION, equations=("controller_src/pid.py",))
 
 
 def _fuzzy_pid_spec() -> FmuSpec:
@@ -126,13 +149,45 @@ def _fuzzy_pid_spec() -> FmuSpec:
 
     return FmuSpec("FuzzyPID", ("controller_src",), "controller_src.fmu_slave",
                    variables.FUZZY_VARIABLES, variables.FUZZY_DEFAULTS,
-                   fuzzy_pid.validate_fuzzy_pid_parameters)
+                   fuzzy_pid.validate_fuzzy_pid_parameters,
+                   description=variables.FUZZY_DESCRIPTION, equations=_CONTROLLER_EQUATIONS)
+
+
+def _loop_spec() -> FmuSpec:
+    from controller_src import variables as controller
+    from loop_src import variables as loop
+    from plant_src import variables as plant
+
+    return FmuSpec(loop.MODEL_NAME, ("plant_src", "controller_src", "loop_src"),
+                   "loop_src.fmu_slave",
+                   loop.loop_variables(plant.VARIABLES, controller.FUZZY_VARIABLES),
+                   loop.loop_defaults(plant.START_VALUES, controller.FUZZY_DEFAULTS),
+                   _validate_loop,
+                   root_modules=("flexjoint/closed_loop.py",), description=loop.DESCRIPTION,
+                   equations=("flexjoint/closed_loop.py", "plant_src/core.py",
+                              *_CONTROLLER_EQUATIONS),
+                   parts=(plant.MODEL_NAME, "FuzzyPID"))
+
+
+def _validate_loop(values: dict[str, float]) -> list[str]:
+    """The loop's checks: the plant's on its parameters, FuzzyPID's on the rest, the period."""
+    from controller_src.fuzzy_pid import validate_fuzzy_pid_parameters
+    from plant_src.parameters import DEFAULTS, validate
+
+    period = values.get("control_period", 1.0)
+    rest = {k: v for k, v in values.items() if k not in DEFAULTS and k != "control_period"}
+    problems = validate({k: v for k, v in values.items() if k in DEFAULTS})
+    problems += validate_fuzzy_pid_parameters(rest)
+    if not period > 0.0:
+        problems.append(f"control_period = {period!r} must be > 0")
+    return problems
 
 
 SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {
     "FlexibleJointPlant": _plant_spec,
     "FuzzyPID": _fuzzy_pid_spec,
     "PID": _pid_spec,
+    "FlexibleJointLoop": _loop_spec,
 }
 """Every FMU that ``flexjoint build`` makes, by model name."""
 
@@ -148,7 +203,8 @@ def specs() -> dict[str, FmuSpec]:
 
 
 def _source_files(spec: FmuSpec) -> list[Path]:
-    files = [SHELL]
+    """The shell, the root modules, then the files of each core package."""
+    files = [SHELL] + [ROOT / module for module in spec.root_modules]
     for package in spec.packages:
         files += sorted(p for p in (ROOT / package).iterdir()
                         if p.is_file() and p.suffix in spec.data_suffixes)
@@ -176,14 +232,18 @@ def _stage_bundle(spec: FmuSpec, staging: Path, bundle: str, starts: dict[str, f
         "if 'numpy' not in sys.modules:\n"
         "    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')\n"
     )
-    shutil.copy2(SHELL, package / SHELL.name)
+    for path in [SHELL] + [ROOT / module for module in spec.root_modules]:
+        shutil.copy2(path, package / path.name)
     for core in spec.packages:
         (package / core).mkdir()
-        for path in _source_files(spec)[1:]:
-            if path.parent.name == core:
+        for path in _source_files(spec):
+            if path.parent == ROOT / core:
                 shutil.copy2(path, package / core / path.name)
     (package / "start_values.json").write_text(json.dumps({spec.model_name: starts}, indent=1))
-    (package / "requirements.txt").write_text("numpy\n")
+    for folder in (package, staging):  # resources/requirements.txt is what pythonfmu deploy reads
+        (folder / "requirements.txt").write_text("numpy\n")
+    write_documentation(staging.parent / "documentation", spec.model_name, spec.description,
+                        spec.variables, starts, [ROOT / path for path in spec.equations])
     module, class_name = spec.slave, spec.model_name
     entry = staging / f"{bundle}_fmu.py"
     entry.write_text(
@@ -215,7 +275,8 @@ def build_fmu(spec: FmuSpec, out_dir: Path = FMU_DIR,
         staging = Path(tmp) / "src"
         entry = _stage_bundle(spec, staging, bundle, starts)
         raw = FmuBuilder.build_FMU(entry, dest=Path(tmp) / "raw.fmu",
-                                   project_files=[staging / bundle],
+                                   project_files=[staging / bundle, staging / "requirements.txt"],
+                                   documentation_folder=Path(tmp) / "documentation",
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         _forget_modules(bundle)
         partial = out_dir / f".{spec.model_name}.fmu.partial"
@@ -343,4 +404,13 @@ def build_all(out_dir: Path = FMU_DIR, parameter_file: Path | None = None,
     baked = baked_values(parameter_file)
     all_specs = specs()
     chosen = list(models) if models else list(all_specs)
-    return [build_fmu(all_specs[name], out_dir, baked.get(name)) for name in chosen]
+    return [build_fmu(all_specs[name], out_dir, _start_values(all_specs[name], baked))
+            for name in chosen]
+
+
+def _start_values(spec: FmuSpec, baked: ParameterSet) -> dict[str, float]:
+    """The baked values of one FMU: those of its parts, then its own."""
+    values: dict[str, float] = {}
+    for model in (*spec.parts, spec.model_name):
+        values.update(baked.get(model, {}))
+    return values

@@ -27,6 +27,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
         for model in models:
             path = build_all(args.output_dir, args.params, [model])[0]
             progress.advance(f"{path}")
+    if args.cross_check is not None:
+        from .cross_check import write_cross_check
+        write_cross_check(args.cross_check, {m: args.output_dir / f"{m}.fmu" for m in models})
     return 0
 
 
@@ -66,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="parameter file whose values become the FMUs' start values")
     build.add_argument("--only", nargs="+", metavar="MODEL", choices=_model_names(),
                        help="build only these FMUs")
+    build.add_argument("--cross-check", type=Path, default=None, metavar="DIR",
+                       help="also write the FMI cross-check files of each FMU under DIR")
     build.set_defaults(func=_cmd_build)
 
     step = sub.add_parser("step-response", help="open-loop voltage step of the plant FMU",
@@ -91,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_parser(sub)
     from .tune_command import add_parser as add_tune_parser
     add_tune_parser(sub)
+    from .interop_command import add_parsers as add_interop_parsers
+    add_interop_parsers(sub)
     return parser
 
 

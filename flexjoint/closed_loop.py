@@ -68,6 +68,17 @@ class ClosedLoop:
         self.state = PidState()
         self._params = dict(self.controller_params)
 
+    def retune(self, controller_params: Mapping[str, float]) -> None:
+        """Use new controller parameters from the next step on; the states stay.
+
+        Parameters
+        ----------
+        controller_params : mapping
+            The controller's parameters, named as in the FMU.
+        """
+        self.controller_params = controller_params
+        self._params = dict(controller_params)
+
     def reset(self) -> None:
         """Back to rest: plant at rest, controller state cleared."""
         self.plant.reset()

@@ -44,7 +44,7 @@ def pid(fmu_dir):
 
 
 def test_fuzzy_increments_are_the_scaled_engine_outputs(fuzzy):
-    params = {"q_e": 0.2, "q_de": 0.003, "s_Kp": 0.7, "s_Ki": -3.0, "s_Kd": 0.01,
+    params = {"q_e": 0.2, "q_de": 0.003, "s_Kp": 0.7, "s_Ki": -3.0, "s_Kd": 0.01, "tau_de": 0.0,
               "Kp0": 0.5, "Ki0": 2.0, "Kd0": 0.001}
     inst = fuzzy(**params)
     rng = np.random.default_rng(3)

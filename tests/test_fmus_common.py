@@ -15,8 +15,9 @@ MODELS = list(SPEC_FACTORIES)
 # Inputs that make each model do something (SI units).
 DRIVE = {
     "FlexibleJointPlant": {"e_a": 22.0},
-    "PID": {"omega_ref": 34.906585, "omega2": 10.0, "omega1": 12.0},
-    "FuzzyPID": {"omega_ref": 34.906585, "omega2": 10.0, "omega1": 12.0},
+    "PID": {"omega_ref": 34.906585, "omega2": 33.0, "omega1": 34.0},
+    "FuzzyPID": {"omega_ref": 34.906585, "omega2": 33.0, "omega1": 34.0},
+    "FlexibleJointLoop": {"omega_ref": 34.906585, "tau_d2": -1e-3},
 }
 
 

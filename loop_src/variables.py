@@ -1,0 +1,75 @@
+"""The variable table of the loop FMU ``FlexibleJointLoop``, made from the plant's and the controller's.
+
+The loop's inputs are the setpoint ``omega_ref`` (the controller's) and the disturbance
+``tau_d2`` (the plant's); its outputs are the plant's state and what the controller computes
+(``e_a`` and the gains); its parameters are those of both, plus the internal control period.
+The rows come from the two tables, so names, units and descriptions stay the same as in
+``FlexibleJointPlant`` and ``FuzzyPID``.  Standard library only: this runs inside the FMU, and
+takes the two tables as arguments so that it imports no sibling package.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+__all__ = [
+    "CONTROL_PERIOD",
+    "CONTROL_PERIOD_ROW",
+    "DESCRIPTION",
+    "INPUTS",
+    "MODEL_NAME",
+    "loop_defaults",
+    "loop_variables",
+]
+
+Row = tuple[str, str, str, str, str]
+
+MODEL_NAME = "FlexibleJointLoop"
+DESCRIPTION = (
+    "Closed loop of the paper's fuzzy PID (section 4) and the flexible-joint plant "
+    "(eqs. 1-10) in one FMU: the controller samples the plant every control_period and holds "
+    "its voltage over the period, exactly as the two FMUs stepped in gauss-seidel order."
+)
+INPUTS = ("omega_ref", "tau_d2")
+CONTROL_PERIOD = 0.005
+CONTROL_PERIOD_ROW: Row = (
+    "control_period", "parameter", "fixed", "s",
+    ("Internal step of the loop: the controller samples and the plant is held over it; a "
+     "communication step must be a whole multiple of it"),
+)
+
+
+def loop_variables(plant: Sequence[Row], controller: Sequence[Row]) -> tuple[Row, ...]:
+    """Combine the plant's and the controller's tables into the loop's.
+
+    Parameters
+    ----------
+    plant, controller : sequence of rows
+        ``(name, causality, variability, unit, description)`` of ``FlexibleJointPlant`` and
+        ``FuzzyPID``.
+
+    Returns
+    -------
+    tuple of rows
+        Inputs, then the plant's outputs, the controller's outputs, the plant's parameters,
+        the controller's parameters and ``control_period``.
+
+    Raises
+    ------
+    ValueError
+        If a name would appear twice.
+    """
+    rows = [r for r in controller if r[0] == "omega_ref"] + [r for r in plant if r[0] == "tau_d2"]
+    rows += [r for r in plant if r[1] == "output"] + [r for r in controller if r[1] == "output"]
+    rows += [r for r in plant if r[1] == "parameter"]
+    rows += [r for r in controller if r[1] == "parameter"] + [CONTROL_PERIOD_ROW]
+    names = [r[0] for r in rows]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"names in both tables: {', '.join(twice)}")
+    return tuple(rows)
+
+
+def loop_defaults(plant: Mapping[str, float], controller: Mapping[str, float]) -> dict[str, float]:
+    """The start values of the loop's parameters: both sets and ``control_period``."""
+    return {**plant, **controller, "control_period": CONTROL_PERIOD}
