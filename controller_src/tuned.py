@@ -1,6 +1,16 @@
-"""Default controller parameters shipped in the FMUs (provisional hand-set values).
+"""Default controller parameters shipped in the FMUs: the tuner's results, one budget for both.
 
-Both controllers get their defaults here, from one place.
+Both sets were written by ``flexjoint tune`` on the runs of ``scenarios/tune_nominal.toml``
+(2000 deg/s from rest, then a -1 mN.m load step at 2 s) and ``scenarios/tune_noise.toml``
+(the same step, then Fig. 9b's measurement noise from 1.5 s, another seed), default plant,
+with the same budget: population 50, 40 generations (2050 evaluations), seed 1, the search
+box ``flexjoint.tuning.BOUNDS``::
+
+    flexjoint tune scenarios/tune_nominal.toml scenarios/tune_noise.toml --controller PID
+    flexjoint tune scenarios/tune_nominal.toml scenarios/tune_noise.toml --controller FuzzyPID
+
+Costs reached (``flexjoint.tuning``): PID 0.8204, FuzzyPID 1.0107.  Standard library only:
+this module runs inside the FMUs.
 """
 
 from __future__ import annotations
@@ -8,10 +18,24 @@ from __future__ import annotations
 __all__ = ["FUZZY_TUNED", "PID_TUNED"]
 
 PID_TUNED: dict[str, float] = {
-    "Kp0": 1.0, "Ki0": 20.0, "Kd0": 0.0, "u_max": 24.0, "k_sync": 0.5, "tau_de": 0.0,
+    "Kp0": 3.4731726282849342,
+    "Ki0": 16.889905316042373,
+    "Kd0": 0.18935971625604256,
+    "u_max": 24.0,
+    "k_sync": 0.06520389022826434,
+    "tau_de": 0.007307708423833999,
 }
 
 FUZZY_TUNED: dict[str, float] = {
-    **PID_TUNED,
-    "q_e": 0.1, "q_de": 0.01, "s_Kp": 0.2, "s_Ki": 4.0, "s_Kd": 0.0,
+    "Kp0": 4.471054344617555,
+    "Ki0": 35.83625928160323,
+    "Kd0": 0.11665574476942223,
+    "u_max": 24.0,
+    "k_sync": 0.13937198118479355,
+    "tau_de": 0.010669745704772516,
+    "q_e": 0.6307319505164755,
+    "q_de": 0.0040656223582641385,
+    "s_Kp": 1.11957241908117,
+    "s_Ki": 26.110253374390613,
+    "s_Kd": -0.08114646604176186,
 }
