@@ -33,11 +33,6 @@ class _ControllerSlave(TableSlave):
         self.e_a = 0.0
         self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0  # in force until the first step
 
-    def _measured(self, step_size: float) -> dict[str, float]:
-        return {"omega_ref": self.omega_ref, "omega2": self.omega2, "omega1": self.omega1,
-                "h": step_size, "k_sync": self.k_sync, "u_max": self.u_max,
-                "tau_de": self.tau_de}
-
     def _internal_state(self) -> list[float]:
         return list(self._state.to_tuple())
 
@@ -60,8 +55,9 @@ class PID(_ControllerSlave):
         return validate_parameters(self.parameter_values())
 
     def _advance(self, current_time: float, step_size: float) -> None:
-        step = pid_step(self._state, Kp=self.Kp0, Ki=self.Ki0, Kd=self.Kd0,
-                        **self._measured(step_size))
+        step = pid_step(self._state, omega_ref=self.omega_ref, omega2=self.omega2,
+                        omega1=self.omega1, h=step_size, Kp=self.Kp0, Ki=self.Ki0, Kd=self.Kd0,
+                        k_sync=self.k_sync, u_max=self.u_max, tau_de=self.tau_de)
         self._state = step.state
         self.e_a, self.Kp, self.Ki, self.Kd = step.u, self.Kp0, self.Ki0, self.Kd0
 
@@ -81,9 +77,11 @@ class FuzzyPID(_ControllerSlave):
         return validate_fuzzy_pid_parameters(self.parameter_values())
 
     def _advance(self, current_time: float, step_size: float) -> None:
-        step = fuzzy_pid_step(self._state, Kp0=self.Kp0, Ki0=self.Ki0, Kd0=self.Kd0,
-                              q_e=self.q_e, q_de=self.q_de, s_Kp=self.s_Kp, s_Ki=self.s_Ki,
-                              s_Kd=self.s_Kd, **self._measured(step_size))
+        step = fuzzy_pid_step(self._state, omega_ref=self.omega_ref, omega2=self.omega2,
+                              omega1=self.omega1, h=step_size, Kp0=self.Kp0, Ki0=self.Ki0,
+                              Kd0=self.Kd0, q_e=self.q_e, q_de=self.q_de, s_Kp=self.s_Kp,
+                              s_Ki=self.s_Ki, s_Kd=self.s_Kd, k_sync=self.k_sync,
+                              u_max=self.u_max, tau_de=self.tau_de)
         self._state = step.state
         self.e_a = step.u
         self.dKp, self.dKi, self.dKd, self.Kp, self.Ki, self.Kd = step.gains

@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import NamedTuple
 
 __all__ = [
@@ -63,9 +62,8 @@ _REQUIREMENT = {
 }
 
 
-@dataclass(frozen=True, slots=True)
-class PidState:
-    """What the PID carries from one step to the next.
+class PidState(NamedTuple):
+    """What the PID carries from one step to the next (immutable; a NamedTuple for speed).
 
     Attributes
     ----------

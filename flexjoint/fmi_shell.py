@@ -48,6 +48,10 @@ _VARIABILITY = {
 }
 
 
+def _describe(exc: Exception) -> str:
+    return traceback.format_exception_only(type(exc), exc)[-1].strip()
+
+
 def _baked_start_values(model_name: str) -> dict[str, float]:
     path = Path(__file__).with_name(START_VALUES_FILE)
     if not path.exists():
@@ -114,17 +118,17 @@ class TableSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Advance by ``step_size``; False (fmi2Discard) with a logged reason when refused."""
-        result = self._guard(self._checked_step, current_time, step_size)
-        return bool(result)
-
-    def _checked_step(self, current_time: float, step_size: float) -> bool:
-        reason = self._step_problem(current_time, step_size)
-        if reason:
-            self._log_error(f"doStep refused: {reason}")
+        try:  # the hot path of every co-simulation step: no wrapper call in between
+            reason = self._step_problem(current_time, step_size)
+            if reason:
+                self._log_error(f"doStep refused: {reason}")
+                return False
+            self._advance(current_time, step_size)
+            self._time = current_time + step_size
+            return True
+        except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
+            self._refuse(f"internal error in doStep: {_describe(exc)}")
             return False
-        self._advance(current_time, step_size)
-        self._time = current_time + step_size
-        return True
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
         if self._refusal:
@@ -137,10 +141,11 @@ class TableSlave(Fmi2Slave):
             return f"current time {current_time!r} is not finite"
         if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
             return f"current time {current_time!r} does not match the FMU's time {self._time!r}"
-        bad = [f"{n} = {getattr(self, n)!r}" for n in self._inputs
-               if not math.isfinite(getattr(self, n))]
-        if bad:
-            return "non-finite input " + ", ".join(bad)
+        for name in self._inputs:
+            if not math.isfinite(getattr(self, name)):
+                bad = [f"{n} = {getattr(self, n)!r}" for n in self._inputs
+                       if not math.isfinite(getattr(self, n))]
+                return "non-finite input " + ", ".join(bad)
         return ""
 
     # --- values ------------------------------------------------------------------------
@@ -235,8 +240,8 @@ class TableSlave(Fmi2Slave):
         try:
             return method(*args)
         except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
-            detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
-            self._refuse(f"internal error in {getattr(method, '__name__', method)}: {detail}")
+            self._refuse(f"internal error in {getattr(method, '__name__', method)}: "
+                         f"{_describe(exc)}")
             return None
 
     # --- hooks for the model -------------------------------------------------------------
