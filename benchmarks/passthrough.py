@@ -6,7 +6,6 @@ input repeats) in ``do_step``: the cost of pythonfmu and fmpy with no model behi
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 TEMPLATE = '''
@@ -35,12 +34,10 @@ class {name}(Fmi2Slave):
 def build_passthrough(out_dir: Path, inputs: int, outputs: int,
                       name: str = "PassThrough") -> Path:
     """Build ``out_dir/<name>.fmu`` with ``inputs`` inputs and ``outputs`` outputs."""
-    from pythonfmu import FmuBuilder
+    from flexjoint.build import build_script_fmu
 
-    with tempfile.TemporaryDirectory() as tmp:
-        script = Path(tmp) / f"{name}.py"
-        script.write_text(TEMPLATE.format(name=name, inputs=inputs, outputs=outputs))
-        return Path(FmuBuilder.build_FMU(script, dest=out_dir))
+    source = TEMPLATE.format(name=name, inputs=inputs, outputs=outputs)
+    return build_script_fmu(source, name, out_dir)
 
 
 def fmu_step_cost(path: Path, inputs: dict[str, float], outputs: list[str], h: float = 0.005,

@@ -285,6 +285,20 @@ def build_fmu(spec: FmuSpec, out_dir: Path = FMU_DIR,
     return target
 
 
+def build_script_fmu(source: str, name: str, out_dir: Path) -> Path:
+    """Build a plain pythonfmu FMU from the text of a slave script (test and baseline FMUs).
+
+    ``source`` defines a ``pythonfmu.Fmi2Slave`` subclass called ``name``; the FMU is written
+    to ``out_dir/<name>.fmu`` as pythonfmu makes it, without flexjoint's completion.
+    """
+    from pythonfmu import FmuBuilder
+
+    with tempfile.TemporaryDirectory() as tmp:
+        script = Path(tmp) / f"{name}.py"
+        script.write_text(source)
+        return Path(FmuBuilder.build_FMU(script, dest=out_dir))
+
+
 def _forget_modules(bundle: str) -> None:
     """Drop the bundle's modules that pythonfmu imported into this process while building."""
     for name in [m for m in sys.modules if m == bundle or m.startswith(bundle + ".")

@@ -9,8 +9,9 @@ sample-and-hold block, like the controllers).
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
+
+from flexjoint.build import build_script_fmu
 
 INTEGRATOR = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
@@ -65,12 +66,5 @@ class Gain(Fmi2Slave):
 
 def build_toy_fmus(out_dir: Path) -> dict[str, Path]:
     """Build ``Integrator.fmu`` and ``Gain.fmu`` into ``out_dir``; return their paths."""
-    from pythonfmu import FmuBuilder
-
-    paths = {}
-    for name, source in (("Integrator", INTEGRATOR), ("Gain", GAIN)):
-        with tempfile.TemporaryDirectory() as tmp:
-            script = Path(tmp) / f"{name}.py"
-            script.write_text(source)
-            paths[name] = Path(FmuBuilder.build_FMU(script, dest=out_dir))
-    return paths
+    return {name: build_script_fmu(source, name, out_dir)
+            for name, source in (("Integrator", INTEGRATOR), ("Gain", GAIN))}
