@@ -128,8 +128,27 @@ def _plot(plt: Any, path: Path, scenario: Scenario, results: Sequence[RunResult]
     if scale and scenario.setpoint is not None:
         axes.axhline(scenario.setpoint.value * factor, color="grey", linestyle=":",
                      label="setpoint")
-    _finish(plt, figure, axes, path, scenario, label)
+        _band_inset(axes, present, columns[0], scenario.setpoint.value * factor, factor)
+    _finish(plt, figure, axes, path, scenario, label,
+            legend_at="center left" if scale and scenario.setpoint is not None else "best")
     return True
+
+
+def _band_inset(axes: Any, present: Sequence[tuple[RunResult, str]], column: str,
+                setpoint: float, factor: float) -> None:
+    """A zoom on +-5 % of the setpoint (the +-2 % band shaded) for the controlled runs."""
+    controlled = [(r, c) for r, c in present if c == column and "controller" in r.run.fmus]
+    if not controlled:
+        return
+    inset = axes.inset_axes([0.5, 0.08, 0.47, 0.42])
+    for index, (result, _) in enumerate(controlled):
+        inset.plot(result.rows["time"], result.rows[column] * factor, linewidth=1.0,
+                   color=f"C{index}")
+    inset.axhspan(0.98 * setpoint, 1.02 * setpoint, color="0.85", zorder=0)
+    inset.set_ylim(sorted((0.95 * setpoint, 1.05 * setpoint)))
+    inset.set_title("zoom: +-5 % of the setpoint, +-2 % band shaded", fontsize="x-small")
+    inset.tick_params(labelsize="x-small")
+    inset.grid(True, alpha=0.3)
 
 
 def _gains_plot(plt: Any, path: Path, scenario: Scenario, results: Sequence[RunResult]
@@ -155,12 +174,12 @@ def _gains_plot(plt: Any, path: Path, scenario: Scenario, results: Sequence[RunR
 
 
 def _finish(plt: Any, figure: Any, axes: Any, path: Path, scenario: Scenario,
-            label: str) -> None:
+            label: str, legend_at: str = "best") -> None:
     axes.set_xlabel("time [s]")
     axes.set_ylabel(label)
     axes.set_title(scenario.name)
     axes.grid(True, alpha=0.3)
-    axes.legend(loc="best")
+    axes.legend(loc=legend_at)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
