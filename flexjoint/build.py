@@ -31,13 +31,16 @@ __all__ = [
     "ROOT",
     "SPEC_FACTORIES",
     "FmuSpec",
+    "baked_values",
     "build_all",
     "build_fmu",
+    "build_script_fmu",
+    "bundle_name",
     "bundle_name_in",
+    "code_digest",
     "complete_model_description",
     "ensure_built",
     "is_current",
-    "source_digest",
     "specs",
 ]
 
@@ -64,12 +67,10 @@ UNITS: dict[str, dict[str, str]] = {
     "N.m.s/rad": {"kg": "1", "m": "2", "s": "-1", "rad": "-1"},
     "N.m/A": {"kg": "1", "m": "2", "s": "-2", "A": "-1"},
     "V.s/rad": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
-    "V/(rad/s)": {"kg": "1", "m": "2", "s": "-2", "A": "-1", "rad": "-1"},
     "V/rad": {"kg": "1", "m": "2", "s": "-3", "A": "-1", "rad": "-1"},
     "V.s2/rad": {"kg": "1", "m": "2", "s": "-1", "A": "-1", "rad": "-1"},
     "s/rad": {"s": "1", "rad": "-1"},
     "s2/rad": {"s": "2", "rad": "-1"},
-    "rad/s2": {"rad": "1", "s": "-2"},
 }
 
 Table = tuple[tuple[str, str, str, str, str], ...]
@@ -211,14 +212,19 @@ def _source_files(spec: FmuSpec) -> list[Path]:
     return files
 
 
-def source_digest(spec: FmuSpec, start_values: Mapping[str, float]) -> str:
-    """A short hash of everything that goes into the FMU: code, data and start values."""
+def code_digest(spec: FmuSpec) -> str:
+    """A short hash of the FMU's code and data files."""
     digest = hashlib.sha256()
     for path in _source_files(spec):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
-    digest.update(json.dumps(dict(start_values), sort_keys=True).encode())
     return digest.hexdigest()[:10]
+
+
+def bundle_name(spec: FmuSpec, start_values: Mapping[str, float]) -> str:
+    """``<Model>_<code hash>_<start values hash>``: unique per code and per baked values."""
+    values = hashlib.sha256(json.dumps(dict(start_values), sort_keys=True).encode())
+    return f"{spec.model_name}_{code_digest(spec)}_{values.hexdigest()[:6]}"
 
 
 def _stage_bundle(spec: FmuSpec, staging: Path, bundle: str, starts: dict[str, float]) -> Path:
@@ -267,7 +273,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path = FMU_DIR,
     from pythonfmu import FmuBuilder
 
     starts = {**spec.defaults, **(start_values or {})}
-    bundle = f"{spec.model_name}_{source_digest(spec, starts)}"
+    bundle = bundle_name(spec, starts)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{spec.model_name}.fmu"
@@ -393,15 +399,18 @@ def bundle_name_in(fmu_path: Path) -> str | None:
     return module.removesuffix("_fmu")
 
 
-def is_current(spec: FmuSpec, fmu_path: Path, start_values: Mapping[str, float] | None = None
-               ) -> bool:
-    """True when ``fmu_path`` was built from the present sources with these start values."""
-    starts = {**spec.defaults, **(start_values or {})}
-    return bundle_name_in(fmu_path) == f"{spec.model_name}_{source_digest(spec, starts)}"
+def is_current(spec: FmuSpec, fmu_path: Path) -> bool:
+    """True when ``fmu_path`` was built from the present code (whatever values it bakes in)."""
+    name = bundle_name_in(fmu_path)
+    return name is not None and name.startswith(f"{spec.model_name}_{code_digest(spec)}_")
 
 
 def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -> dict[str, Path]:
-    """Build the FMUs (with their default parameters) that are missing or outdated."""
+    """Build the FMUs that are missing or outdated (with their default parameters).
+
+    An FMU built from the present code with a parameter file (``flexjoint build --params``)
+    counts as current: its baked values are kept.
+    """
     all_specs = specs()
     paths = {}
     for name in models or all_specs:

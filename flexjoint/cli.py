@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_tune_parser(sub)
     from .interop_command import add_parsers as add_interop_parsers
     add_interop_parsers(sub)
+    from .identify_command import add_parsers as add_identify_parsers
+    add_identify_parsers(sub)
     return parser
 
 

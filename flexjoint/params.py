@@ -10,7 +10,8 @@ Example::
     Kp0 = 0.5
 
 The build, the scenarios, the identification's output and the tuner's output all use this
-one format.  Tables of other names (such as a ``[fit]`` report) are ignored by the loader.
+one format.  The loader keeps every table; ``flexjoint build --params`` refuses a table that
+names no FMU (so a fit's report goes into comments).
 """
 
 from __future__ import annotations

@@ -217,3 +217,20 @@ def test_fmu_code_lives_under_a_unique_package(plant_fmu, tmp_path):
             assert root.find("ModelStructure/InitialUnknowns") is not None
     assert names[0] != names[1]
     assert all(n.startswith("FlexibleJointPlant_") for n in names)
+
+
+def test_run_keeps_an_fmu_built_with_a_parameter_file(tmp_path):
+    """ensure_built (used by flexjoint run) must not rebuild a --params build over its values."""
+    from flexjoint.build import ensure_built, is_current
+
+    params = tmp_path / "p.toml"
+    params.write_text("[FlexibleJointPlant]\nK = 0.002\n")
+    assert main(["build", "--only", "FlexibleJointPlant", "-o", str(tmp_path),
+                 "--params", str(params)]) == 0
+    path = tmp_path / "FlexibleJointPlant.fmu"
+    assert is_current(specs()["FlexibleJointPlant"], path)
+    before = path.stat().st_mtime_ns
+    ensure_built(tmp_path, ["FlexibleJointPlant"])
+    assert path.stat().st_mtime_ns == before
+    starts = {v.name: v.start for v in fmpy.read_model_description(str(path)).modelVariables}
+    assert float(starts["K"]) == 0.002

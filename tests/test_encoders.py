@@ -1,0 +1,109 @@
+"""Encoder model, speeds from counts, smoothing, and the synthetic experiment on the plant FMU."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from flexjoint.encoders import encoder_counts, moving_average, speeds_from_angles
+from flexjoint.experiment import (
+    ExperimentSpec,
+    measure,
+    run_plant_fmu,
+    synthetic_record,
+    voltage_profile,
+)
+from flexjoint.id_model import simulate_angles
+from plant_src.core import steady_state_voltage
+
+COUNT = 2 * math.pi / 4000
+
+
+def test_encoder_counts_floor_whole_counts_from_the_zero():
+    angles = np.array([0.0, 0.4, 1.0, 1.6, -0.4]) * COUNT
+    assert encoder_counts(angles, offset=0.0).tolist() == [0, 0, 1, 1, -1]
+    assert encoder_counts(angles, offset=0.7).tolist() == [0, 1, 1, 2, 0]
+
+
+def test_moving_average_matches_a_convolution_with_zero_history():
+    rng = np.random.default_rng(3)
+    signal = rng.normal(size=50)
+    for order in (1, 2, 4, 7):
+        reference = np.convolve(signal, np.ones(order) / order)[: len(signal)]
+        assert np.allclose(moving_average(signal, order), reference, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError):
+        moving_average(signal, 0)
+
+
+def test_count_difference_speeds_sum_to_the_rounded_angle():
+    """The running sum of count-difference speeds is the quantized angle: no drift."""
+    t = np.arange(401) * 0.005
+    angle = 3.0 * t + 0.5 * np.sin(4 * t)
+    rounded = encoder_counts(angle, offset=0.3) * COUNT
+    speed = speeds_from_angles(rounded, 0.005)
+    assert speed[0] == 0.0
+    assert np.allclose(0.005 * np.cumsum(speed), rounded, atol=1e-12)
+    assert np.max(np.abs(rounded - angle)) <= COUNT
+
+
+def test_measured_speeds_are_whole_counts_of_each_encoder():
+    """Encoder I turns i_m times faster than joint I; speeds are counts / (N h)."""
+    spec = ExperimentSpec(smooth=4, seed=5)
+    t = np.arange(201) * spec.step
+    omega1, omega2 = measure(2.0 * t, 30.0 * t, spec, i_m=19.0)
+    per_step1 = omega1 * 4 * spec.step * 19.0 / COUNT
+    per_step2 = omega2 * 4 * spec.step / COUNT
+    assert np.allclose(per_step1, np.round(per_step1), atol=1e-6)
+    assert np.allclose(per_step2, np.round(per_step2), atol=1e-6)
+    assert omega1[-1] == pytest.approx(2.0, abs=COUNT / (19 * spec.step))
+    assert omega2[-1] == pytest.approx(30.0, abs=COUNT / spec.step)
+
+
+def test_noise_is_seeded():
+    spec = ExperimentSpec(noise=0.1, seed=11, quantize=False, smooth=1)
+    t = np.arange(101) * spec.step
+    first = measure(t, t, spec, 19.0)
+    again = measure(t, t, spec, 19.0)
+    other = measure(t, t, ExperimentSpec(noise=0.1, seed=12, quantize=False, smooth=1), 19.0)
+    assert np.array_equal(first[1], again[1])
+    assert not np.array_equal(first[1], other[1])
+    assert np.std(first[1][1:] - 1.0) == pytest.approx(0.1, rel=0.2)
+
+
+def test_voltage_profile_holds_each_level_over_the_steps_that_follow_its_switch():
+    spec = ExperimentSpec(levels=(8.0, 15.0, 22.0), switch_times=(0.01, 0.02), duration=0.5)
+    e_a = voltage_profile(spec)
+    assert len(e_a) == 101
+    # row k holds the voltage of the step (t[k-1], t[k]]: 15 V from the step starting at 0.01
+    assert e_a[:3].tolist() == [8.0, 8.0, 8.0]
+    assert e_a[3:5].tolist() == [15.0, 15.0]
+    assert set(e_a[5:].tolist()) == {22.0}
+    equal = voltage_profile(ExperimentSpec(levels=(4.0, 8.0), duration=1.0))
+    assert (equal == 4.0).sum() == 101 and (equal == 8.0).sum() == 100
+
+
+def test_spec_problems_name_the_option():
+    assert ExperimentSpec(duration=0.2).problems()[0].startswith("--duration")
+    assert "--switch-times" in ExperimentSpec(levels=(1.0, 2.0), switch_times=(11.0,)).problems()[0]
+    assert "--smooth" in ExperimentSpec(smooth=0).problems()[0]
+    assert "--levels" in ExperimentSpec(levels=(math.nan,)).problems()[0]
+
+
+def test_the_fmu_experiment_matches_the_core_and_the_force_balance(plant_fmu):
+    """The FMU run (through fmpy) agrees with the core; joint I settles where the torques
+    balance (steady_state_voltage inverted), an independent check of the 22 V test."""
+    params = {"K": 0.0025, "f1": 0.1, "C1": 2e-4}
+    spec = ExperimentSpec(quantize=False, smooth=1, parameters=params)
+    e_a = voltage_profile(spec)
+    states = run_plant_fmu(plant_fmu, e_a, spec.step, params)
+    core = simulate_angles({**params}, e_a, spec.step)
+    assert np.allclose(states["theta1"], core[:, 0], rtol=1e-9, atol=1e-9)
+    assert np.allclose(states["theta2"], core[:, 1], rtol=1e-9, atol=1e-9)
+    omega = brentq(lambda w: steady_state_voltage(params, w) - 22.0, 1.0, 200.0)
+    rows = synthetic_record(plant_fmu, spec)
+    assert rows.dtype.names == ("time", "e_a", "omega1", "omega2")
+    assert np.mean(rows["omega1"][-400:]) == pytest.approx(omega, rel=1e-3)
+    assert rows["time"][-1] == pytest.approx(10.0) and rows["omega1"][0] == 0.0
