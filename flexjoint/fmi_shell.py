@@ -213,12 +213,16 @@ class TableSlave(Fmi2Slave):
         if not state or len(state.get("values", ())) != len(self.VARIABLES):
             self._log_error("setFMUstate: the state does not belong to this model")
             return
-        for (name, *_), value in zip(self.VARIABLES, state["values"]):
-            setattr(self, name, float(value))
+        self._assign_values(state["values"])
         self._phase, self._refusal, self._time = state["phase"], state["refusal"], state["time"]
         if self._running():
-            self._start()
+            self._start()  # rebuilds the model from the restored parameters ...
+            self._assign_values(state["values"])  # ... and its outputs are the saved ones
             self._load_internal_state(list(state["internal"]))
+
+    def _assign_values(self, values: list[float]) -> None:
+        for (name, *_), value in zip(self.VARIABLES, values):
+            setattr(self, name, float(value))
 
     # --- helpers -------------------------------------------------------------------------
     def parameter_values(self) -> dict[str, float]:

@@ -91,6 +91,6 @@ class FlexibleJointLoop(TableSlave):
         return self._loop.plant.state_list() + list(self._loop.state.to_tuple())
 
     def _load_internal_state(self, values: list[float]) -> None:
-        self._loop.plant.load_state(values[:7])
-        self._loop.state = PidState.from_sequence(values[7:])
+        self._loop.plant.load_state(values[:5])
+        self._loop.state = PidState.from_sequence(values[5:])
         self._store_plant()

@@ -20,7 +20,8 @@ Integration is exact: over an interval where the inputs are held (zero-order hol
 joint changes its friction mode, the solution is ``x(t) = Phi(t) x0 + Gamma(t) u`` with
 ``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] t)``, cached per (stuck pattern, step size).
 Mode changes (a joint stopping, breaking away or reversing) are located inside the step by
-bisection on the exact solution, so the trajectory does not depend on the communication step.
+root finding (Illinois) on the exact solution, so the trajectory does not depend on the
+communication step.
 
 Only numpy is used: this module runs inside the plant FMU.
 """
@@ -168,14 +169,18 @@ class PlantIntegrator:
         self.modes = [0 if f > 0 else 1 for f in self.model.friction]
 
     def state_list(self) -> list[float]:
-        """Return the full internal state as plain floats: x then the two modes."""
-        return [float(v) for v in self.z[:5]] + [float(m) for m in self.modes]
+        """Return the full internal state as plain floats: ``x``.
+
+        The friction modes need no saving: each step decides them afresh from ``x`` and the
+        inputs (a moving joint slides its way; a joint at rest sticks unless the torque on it
+        exceeds its friction).
+        """
+        return [float(v) for v in self.z[:5]]
 
     def load_state(self, values: list[float]) -> None:
         """Restore a state produced by :meth:`state_list`."""
         self.z = np.zeros(9)
         self.z[:5] = values[:5]
-        self.modes = [int(values[5]), int(values[6])]
 
     # --- stepping ----------------------------------------------------------------------
     def step(self, e_a: float, tau_d2: float, h: float) -> None:

@@ -103,13 +103,15 @@ def test_get_set_and_serialized_state_replay_bit_for_bit(fmu_dir, model):
         trajectory(inst, model, 0, 40)
         state = inst.slave.getFMUstate()
         serialized = inst.slave.serializeFMUstate(state)
-        saved_time = inst.time
+        saved_time, saved_outputs = inst.time, inst.get(outputs_of(model))
         first = trajectory(inst, model, 40, 80)
         inst.slave.setFMUstate(state)
         inst.time = saved_time
+        assert inst.get(outputs_of(model)) == saved_outputs  # outputs restored, not reset
         assert trajectory(inst, model, 40, 80) == first
         inst.slave.setFMUstate(inst.slave.deSerializeFMUstate(serialized))
         inst.time = saved_time
+        assert inst.get(outputs_of(model)) == saved_outputs
         assert trajectory(inst, model, 40, 80) == first
         inst.slave.freeFMUstate(state)
         inst.free()

@@ -119,7 +119,7 @@ def test_linear_without_friction_matches_its_own_matrix_exponential():
     model = build_model({"f1": 0.0, "f2": 0.0})
     plant = PlantIntegrator(model)
     x0 = np.array([0.1, 2.0, -0.3, 1.0, 0.5])
-    plant.load_state([*x0, 1.0, 1.0])
+    plant.load_state(list(x0))
     plant.step(12.0, 1e-4, 0.02)
     augmented = np.zeros((9, 9))
     augmented[:5, :] = np.hstack([model.a, model.b]) * 0.02

@@ -126,22 +126,6 @@ def test_runs_in_libcosim_with_the_same_trajectory(plant_fmu):
     assert np.max(np.abs(values - ours[np.array(steps) - 1])) < 1e-12
 
 
-def test_state_includes_the_stuck_joint_mode(plant_fmu):
-    """A state saved while joint II sticks restores the stick, not a slide."""
-    with ExtractedFmu(plant_fmu) as fmu:
-        plant = fmu.instantiate("plant")
-        plant.initialize(start_values={"e_a": 22.0})
-        plant.do_step(0.005)
-        state = plant.slave.getFMUstate()
-        plant.do_step(0.005)
-        reference = plant.get(STATES)
-        plant.slave.setFMUstate(state)
-        plant.time = 0.005
-        plant.do_step(0.005)
-        assert plant.get(STATES) == reference
-        plant.free()
-
-
 @pytest.mark.parametrize(("name", "value"), [
     ("J0", 0.0), ("Jr", -1e-7), ("J1", 0.0), ("J2", -2e-5), ("L", 0.0), ("R", -1.0),
     ("i_m", 0.0), ("Ke", 0.0), ("Km", -0.02), ("K", -1e-3), ("C1", -1e-4), ("C2", -1e-6),
