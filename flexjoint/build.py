@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import sys
 import tempfile
@@ -22,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from .atomic import write_atomically
 from .errors import UserError
 from .fmu_docs import write_documentation
 from .params import ParameterSet, check_parameter_table, load_parameter_file
@@ -285,9 +285,8 @@ def build_fmu(spec: FmuSpec, out_dir: Path = FMU_DIR,
                                    documentation_folder=Path(tmp) / "documentation",
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         _forget_modules(bundle)
-        partial = out_dir / f".{spec.model_name}.fmu.partial"
-        _rewrite_archive(Path(raw), partial, spec.variables)
-        os.replace(partial, target)
+        write_atomically(target, lambda partial: _rewrite_archive(Path(raw), partial,
+                                                                  spec.variables))
     return target
 
 

@@ -14,7 +14,6 @@ the voltage applied from the start), as the scenario runner writes its inputs.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from fmpy.fmi1 import FMICallException
 
 from plant_src.parameters import DEFAULTS
 
+from .atomic import write_atomically
 from .encoders import COUNTS_PER_REV, encoder_counts, moving_average, speeds_from_angles
 from .errors import UserError
 from .fmi_host import ExtractedFmu
@@ -259,11 +259,6 @@ def write_record(path: Path, rows: np.ndarray, columns: Sequence[str] = COLUMNS)
     Path
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
     table = np.column_stack([rows[name] for name in columns])
-    np.savetxt(partial, table, fmt="%.15g", delimiter=",", header=",".join(columns),
-               comments="")
-    os.replace(partial, path)
-    return path
+    return write_atomically(path, lambda partial: np.savetxt(
+        partial, table, fmt="%.15g", delimiter=",", header=",".join(columns), comments=""))

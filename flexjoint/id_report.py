@@ -11,13 +11,13 @@ the error.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from plant_src.parameters import DEFAULTS
 
+from .atomic import write_text_atomically
 from .id_model import PRIORS, UNITS, UNKNOWN
 from .identification import EARLY, KNOWN_ERROR, Identification
 from .params import format_toml
@@ -213,14 +213,9 @@ def write_parameter_file(path: Path, ident: Identification, report: str) -> Path
     -------
     Path
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = ("Parameters identified by flexjoint identify (output-error fit; the report "
               "follows).\n\n" + report + "\n")
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(format_toml(parameter_tables(ident), header=header), encoding="utf-8")
-    os.replace(partial, path)
-    return path
+    return write_text_atomically(path, format_toml(parameter_tables(ident), header=header))
 
 
 def plot_fit(folder: Path, ident: Identification) -> list[Path]:

@@ -8,13 +8,14 @@ engine, ``controller_src.fuzzy``.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from controller_src.fuzzy import SET_NAMES, infer_grid, membership
+
+from .atomic import write_atomically
 
 __all__ = ["plot_rules"]
 
@@ -68,7 +69,5 @@ def _memberships(path: Path) -> Path:
 
 def _save(fig: Figure, path: Path) -> Path:
     """Write the figure atomically: a temporary name first, then rename."""
-    partial = path.with_name(f".{path.name}.partial")
-    fig.savefig(partial, format="png", dpi=110, bbox_inches="tight")
-    os.replace(partial, path)
-    return path
+    return write_atomically(path, lambda partial: fig.savefig(
+        partial, format="png", dpi=110, bbox_inches="tight"))

@@ -14,7 +14,6 @@ libcosim's fixed-step master is Jacobi: the exported system runs like ``--orderi
 
 from __future__ import annotations
 
-import os
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,6 +21,7 @@ from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
 
+from .atomic import write_atomically
 from .master import Experiment
 
 __all__ = ["NAMESPACES", "OSP_NAMESPACE", "export_problems", "export_ssp", "system_structure"]
@@ -96,17 +96,13 @@ def export_ssp(experiment: Experiment, target: Path, name: str = "system") -> Pa
         raise ValueError("; ".join(problems))
     sources = _resource_names(experiment.instances)
     ssd = system_structure(experiment, sources, name)
-    target = Path(target)
-    partial = target.with_name(f".{target.name}.partial")
-    try:
+    def write(partial: Path) -> None:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(SSD_NAME, ssd)
             for path, resource in sources.items():
                 archive.write(path, resource)
-        os.replace(partial, target)
-    finally:
-        partial.unlink(missing_ok=True)
-    return target
+
+    return write_atomically(target, write)
 
 
 def system_structure(experiment: Experiment, sources: Mapping[Path, str],

@@ -10,10 +10,10 @@ measurement noise on ``controller.omega2`` (a realisation with the scenario's PS
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
+from .atomic import write_text_atomically
 from .errors import UserError
 from .noise import white_noise
 from .params import format_toml
@@ -64,7 +64,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
               f"scenarios: {' '.join(str(p) for p in args.scenarios)}\n"
               f"cost {result.cost:.6f} over {len(cases)} case(s), "
               f"{result.evaluations} evaluations")
-    _write_atomically(output, format_toml({args.controller: result.params}, header))
+    write_text_atomically(output, format_toml({args.controller: result.params}, header))
     for case_number, case in enumerate(cases, start=1):
         print(f"case {case_number}: cost {case_cost(args.controller, result.params, case):.4f}")
     print(f"{output}: {', '.join(f'{k} = {v:.6g}' for k, v in result.params.items())}")
@@ -101,9 +101,3 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
                       tuple((e.time, e.value) for e in run.steps), plant, noise,
                       run.noise_start())
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(text)
-    os.replace(partial, path)
