@@ -55,16 +55,22 @@ def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]
     try:
         staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the results are not
         names = _write_all(staging, scenario, results)
-        if folder.exists():
-            for name in names:
-                os.replace(staging / name, folder / name)
-            staging.rmdir()
-        else:
-            os.replace(staging, folder)
+        _swap_in(staging, folder)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return [folder / name for name in names]
+
+
+def _swap_in(staging: Path, folder: Path) -> None:
+    """Put the complete new folder in place of the old one (no old file survives in it)."""
+    if not folder.exists():
+        os.replace(staging, folder)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
+    os.replace(folder, old / folder.name)
+    os.replace(staging, folder)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _umask() -> int:
