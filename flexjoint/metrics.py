@@ -134,7 +134,11 @@ def response_metrics(t: np.ndarray, y: np.ndarray, r: float, disturbance: float 
         ``rms_deviation_pct``.
     """
     step_part = t < disturbance - 1e-9 if disturbance is not None else np.ones(len(t), bool)
-    result = step_metrics(t[step_part], y[step_part], r)
+    if np.count_nonzero(step_part) >= 2:
+        result = step_metrics(t[step_part], y[step_part], r)
+    else:  # the first event comes at the start: there is no step response to measure
+        result = dict.fromkeys(("overshoot_pct", "rise_time_s", "settling_time_s",
+                                "steady_state_error_pct"))
     error = np.abs(r - y)
     result["iae"] = float(np.sum(0.5 * (error[1:] + error[:-1]) * np.diff(t)))
     if disturbance is not None:

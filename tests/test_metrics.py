@@ -61,3 +61,12 @@ def test_rms_after_noise() -> None:
     m = response_metrics(T, y, R, disturbance=1.0, noise=1.0)
     assert m["rms_deviation_pct"] == pytest.approx(0.3 / math.sqrt(2) / R * 100, rel=1e-3)
     assert m["recovery_time_s"] == 0.0
+
+
+def test_an_event_at_the_start_leaves_no_step_metrics_and_no_error() -> None:
+    t = np.linspace(0.0, 1.0, 201)
+    y = np.full_like(t, 2.0)
+    result = response_metrics(t, y, 2.0, disturbance=0.0)
+    assert result["overshoot_pct"] is None and result["settling_time_s"] is None
+    assert result["recovery_time_s"] == 0.0
+    assert result["iae"] == 0.0
