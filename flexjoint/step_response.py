@@ -25,6 +25,9 @@ def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float 
     if step_size <= 0 or stop_time <= 0:
         raise UserError("--step-size and --stop-time must be > 0")
     steps = round(stop_time / step_size)
+    if abs(steps * step_size - stop_time) > 1e-9 * stop_time:
+        raise UserError(f"--stop-time {stop_time:g} is not a whole number of steps of "
+                        f"--step-size {step_size:g}")
     rows = np.zeros(steps + 1, dtype=[("time", float)] + [(n, float) for n in OUTPUTS])
     with ExtractedFmu(fmu_path) as fmu:
         plant = fmu.instantiate("plant")
@@ -41,6 +44,8 @@ def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float 
 
 def format_table(rows: np.ndarray, every: float = 0.5) -> str:
     """Format the response every ``every`` seconds, speeds in rad/s and deg/s."""
+    if not (math.isfinite(every) and every > 0):
+        raise UserError(f"--print-interval: {every!r} must be finite and > 0")
     header = (f"{'t [s]':>7} {'omega1 [rad/s]':>15} {'omega2 [rad/s]':>15} "
               f"{'omega2 [deg/s]':>15} {'i_d [A]':>9}")
     lines = [header]

@@ -13,6 +13,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from plant_src.parameters import validate as validate_plant
+
 from .atomic import write_text_atomically
 from .errors import UserError
 from .noise import white_noise
@@ -47,8 +49,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    if args.population < 5 or args.generations < 1:
-        raise UserError("--population must be >= 5 and --generations >= 1")
+    if args.population < 5 or args.generations < 1 or args.seed < 0:
+        raise UserError("--population must be >= 5, --generations >= 1 and --seed >= 0")
     cases = [case for path in args.scenarios
              for case in tuning_cases(load_scenario(path), args.controller)]
     if not cases:
@@ -87,8 +89,10 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
         if event.variable not in _SUPPORTED_EVENTS:
             raise UserError(f"{source}: events: a step of {event.variable} cannot be tuned "
                             f"for (supported: {', '.join(_SUPPORTED_EVENTS)})")
-    plant = {name.split(".", 1)[1]: value for name, value in run.parameters.items()
-             if name.startswith("plant.")}
+    plant = _overrides(run, "plant")
+    for problem in validate_plant(plant):
+        raise UserError(f"{source}: parameters.plant.{problem}")
+    controller = _overrides(run, "controller")
     noise = None
     for event in run.noises:
         if event.variable != "controller.omega2":
@@ -100,4 +104,10 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
         noise = samples if noise is None else noise + samples
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
                       tuple((e.time, e.value) for e in run.steps), plant, noise,
-                      run.noise_start())
+                      run.noise_start(), controller)
+
+
+def _overrides(run: Run, instance: str) -> dict[str, float]:
+    """The run's parameter values of one instance, by variable name."""
+    return {name.split(".", 1)[1]: value for name, value in run.parameters.items()
+            if name.startswith(f"{instance}.")}

@@ -58,6 +58,7 @@ class TuningCase:
     plant_params: Mapping[str, float] = field(default_factory=dict)
     measurement_noise: np.ndarray | None = None
     noise_start: float | None = None
+    controller_params: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class TuningResult:
 
 def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) -> float:
     """The documented cost of one case for one parameter set (lower is better)."""
-    loop = ClosedLoop(controller, {**FIXED, **params}, case.plant_params)
+    loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
+                      case.plant_params)
     rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
                          case.measurement_noise)
     t, y = rows["time"], rows["omega2"]
@@ -91,7 +93,7 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) ->
     return cost
 
 
-def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 60,
+def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
          maxiter: int = 40, seed: int = 1,
          progress: Callable[[int, float], None] | None = None) -> TuningResult:
     """Search the controller's parameters in :data:`BOUNDS` by differential evolution.
@@ -131,7 +133,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 60,
     initial = bounds[:, 0] + unit * (bounds[:, 1] - bounds[:, 0])
     result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
                                     seed=seed, tol=1e-10, polish=False, callback=callback)
-    best = {**FIXED, **dict(zip(names, result.x.tolist()))}
+    best = {**FIXED, **cases[0].controller_params, **dict(zip(names, result.x.tolist()))}
     return TuningResult(controller, best, float(result.fun), count[0])
 
 

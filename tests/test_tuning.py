@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,3 +80,29 @@ def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
                  "-o", str(tmp_path / "x.toml")]) == 2
     assert "id_step_22V.toml" in capsys.readouterr().err
     assert not (tmp_path / "x.toml").exists()
+
+
+@pytest.mark.parametrize(("edit", "args", "message"), [
+    (("[inputs]", "[parameters]\nplant.J2 = -1.0\n\n[inputs]"), [], "J2"),
+    (None, ["--seed", "-1"], "--seed >= 0"),
+])
+def test_tune_refuses_bad_input_with_exit_2(tmp_path, capsys, edit, args, message):
+    text = Path("scenarios/tune_nominal.toml").read_text()
+    if edit:
+        text = text.replace(*edit, 1)
+    scenario = tmp_path / "case.toml"
+    scenario.write_text(text)
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(scenario), "--controller", "PID", "--population", "5",
+                 "--generations", "1", "-o", str(out), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_controller_overrides_of_the_run_are_kept_beneath_the_search():
+    case = TuningCase(REF, 0.5, controller_params={"u_max": 12.0})
+    result = tune("PID", [case], population=5, maxiter=1, seed=2)
+    assert result.params["u_max"] == 12.0
+    loop = ClosedLoop("PID", result.params)
+    rows = simulate_loop(loop, REF, 0.5)
+    assert np.max(np.abs(rows["e_a"])) <= 12.0
