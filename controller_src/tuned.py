@@ -9,8 +9,11 @@ box ``flexjoint.tuning.BOUNDS``::
     flexjoint tune scenarios/tune_nominal.toml scenarios/tune_noise.toml --controller PID
     flexjoint tune scenarios/tune_nominal.toml scenarios/tune_noise.toml --controller FuzzyPID
 
-Costs reached (``flexjoint.tuning``): PID 0.8204, FuzzyPID 1.0107.  Standard library only:
-this module runs inside the FMUs.
+Costs reached (``flexjoint.tuning``): PID 0.8204, FuzzyPID 1.0107.  After these runs the
+tuner was changed to draw the noise case's samples exactly as the master does (the same
+seeded stream, from the same step), so a rerun searches on another realisation of the same
+noise and may land a little elsewhere.  Standard library only: this module runs inside the
+FMUs.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 This is exactly the master's ``gauss-seidel`` run of the controller FMU and the plant FMU
 (the command computed from the outputs at ``t`` acts on ``[t, t + h)``), without FMI in
 between: the same core functions, the same arithmetic.  The tuner uses it to run thousands
-of candidate controllers quickly, and the loop FMU ``FlexibleJointLoop`` bundles it; a test
+of candidate controllers quickly (``flexjoint.tuning.simulate_loop``), and the loop FMU ``FlexibleJointLoop`` bundles it; a test
 holds it against the master's run of the FMUs.
 
 It imports the cores from the repository (package ``flexjoint``) or, inside an FMU, from
@@ -12,10 +12,8 @@ the bundle beside it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-
-import numpy as np
 
 if __package__ == "flexjoint":  # the repository
     from controller_src.fuzzy_pid import fuzzy_pid_step
@@ -26,11 +24,9 @@ else:  # inside an FMU bundle: this module sits beside plant_src/ and controller
     from .controller_src.pid import PidState, pid_step
     from .plant_src.core import PlantIntegrator, build_model
 
-__all__ = ["CONTROLLERS", "LOOP_RECORD", "ClosedLoop", "LoopStep", "simulate_loop"]
+__all__ = ["CONTROLLERS", "ClosedLoop", "LoopStep"]
 
 CONTROLLERS = ("FuzzyPID", "PID")
-LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")
-"""The signals :func:`simulate_loop` records, after ``time``."""
 
 
 @dataclass(frozen=True)
@@ -107,46 +103,3 @@ class ClosedLoop:
         self.state = out.state
         self.plant.step(out.u, tau_d2, h)
         return LoopStep(out.u, gains)
-
-
-def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,
-                  disturbances: Sequence[tuple[float, float]] = (),
-                  measurement_noise: np.ndarray | None = None) -> np.ndarray:
-    """Run the loop from rest; return a structured array ``time`` + :data:`LOOP_RECORD`.
-
-    Parameters
-    ----------
-    loop : ClosedLoop
-        Reset before the run.
-    omega_ref : float
-        Setpoint of joint II (rad/s), held from t = 0.
-    stop_time, h : float
-        Length of the run and communication step (s).
-    disturbances : sequence of (time, tau_d2)
-        Steps of ``tau_d2``: from ``time`` on it takes the value.
-    measurement_noise : ndarray, optional
-        Added to the speed of joint II that the controller sees, one value per step.
-
-    Returns
-    -------
-    ndarray
-        Row k holds the plant at ``t_k = k h`` and the command applied on ``[t_k, t_k+h)``
-        (the last row repeats the last command), as the master records.
-    """
-    loop.reset()
-    steps = round(stop_time / h)
-    events = sorted(disturbances)
-    tau, e_a, gains = 0.0, 0.0, (0.0,) * 6
-    rows = []
-    for k in range(steps + 1):
-        t = k * h
-        while events and events[0][0] <= t + 1e-9 * h:
-            tau = events.pop(0)[1]
-        z = loop.plant.z
-        omega1, omega2 = float(z[1]), float(z[3])
-        if k < steps:
-            seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
-            out = loop.step(omega_ref, tau, h, measured_omega2=seen)
-            e_a, gains = out.e_a, out.gains
-        rows.append((t, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
-    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])

@@ -2,7 +2,7 @@
 
 Each scenario contributes its runs whose ``controller`` instance is the chosen model: the
 setpoint step from rest, its ``tau_d2`` step events, its plant parameter overrides and its
-measurement noise on ``controller.omega2`` (a realisation with the scenario's PSD and seed).  The cost and the search are those of
+measurement noise on ``controller.omega2`` (the very samples the master would add).  The cost and the search are those of
 :mod:`flexjoint.tuning`.  The result is a parameter file (``[FuzzyPID]`` or ``[PID]``) that
 ``flexjoint build --params`` and scenarios accept.
 """
@@ -17,7 +17,7 @@ from plant_src.parameters import validate as validate_plant
 
 from .atomic import write_text_atomically
 from .errors import UserError
-from .noise import white_noise
+from .events import input_schedule
 from .params import format_toml
 from .progress import Progress
 from .scenario import Run, Scenario, load_scenario
@@ -93,15 +93,13 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
     for problem in validate_plant(plant):
         raise UserError(f"{source}: parameters.plant.{problem}")
     controller = _overrides(run, "controller")
-    noise = None
     for event in run.noises:
         if event.variable != "controller.omega2":
             raise UserError(f"{source}: events: noise on {event.variable} cannot be tuned for "
                             "(supported: controller.omega2)")
-        steps = round((scenario.stop_time - scenario.start_time) / scenario.step_size) + 1
-        samples = white_noise(event.psd, scenario.step_size, steps, event.seed)
-        samples[: round(event.start / scenario.step_size)] = 0.0
-        noise = samples if noise is None else noise + samples
+    steps = round((scenario.stop_time - scenario.start_time) / scenario.step_size)
+    noise = input_schedule(0.0, (), run.noises, scenario.start_time, scenario.step_size,
+                           steps) if run.noises else None  # the master's very samples
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
                       tuple((e.time, e.value) for e in run.steps), plant, noise,
                       run.noise_start(), controller)

@@ -26,10 +26,12 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.stats import qmc
 
-from .closed_loop import ClosedLoop, simulate_loop
+from .closed_loop import ClosedLoop
+from .events import first_step_at
 from .metrics import response_metrics
 
-__all__ = ["BOUNDS", "FIXED", "TuningCase", "TuningResult", "case_cost", "tune"]
+__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "TuningCase", "TuningResult", "case_cost",
+           "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""
@@ -44,6 +46,9 @@ BOUNDS["FuzzyPID"] = {**BOUNDS["PID"], "q_e": (0.0, 1.0), "q_de": (0.0, 0.05),
 
 FIXED = {"u_max": 24.0}
 """Parameters the tuner does not search."""
+
+LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")
+"""The signals :func:`simulate_loop` records, after ``time``."""
 
 
 @dataclass(frozen=True)
@@ -135,6 +140,50 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
                                     seed=seed, tol=1e-10, polish=False, callback=callback)
     best = {**FIXED, **cases[0].controller_params, **dict(zip(names, result.x.tolist()))}
     return TuningResult(controller, best, float(result.fun), count[0])
+
+
+def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,
+                  disturbances: Sequence[tuple[float, float]] = (),
+                  measurement_noise: np.ndarray | None = None) -> np.ndarray:
+    """Run the core loop from rest; return a structured array ``time`` + :data:`LOOP_RECORD`.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Reset before the run.
+    omega_ref : float
+        Setpoint of joint II (rad/s), held from t = 0.
+    stop_time, h : float
+        Length of the run and communication step (s).
+    disturbances : sequence of (time, tau_d2)
+        Steps of ``tau_d2``, each from the first step at or after its time (the master's rule,
+        :func:`flexjoint.events.first_step_at`).
+    measurement_noise : ndarray, optional
+        Added to the speed of joint II that the controller sees, one value per step.
+
+    Returns
+    -------
+    ndarray
+        Row k holds the plant at ``t_k = k h`` and the command and gains computed at ``t_k``
+        (applied on ``[t_k, t_k + h)``; the last row repeats them).  The master records that
+        command one row later, with the plant state it produced.
+    """
+    loop.reset()
+    steps = round(stop_time / h)
+    tau = np.zeros(steps)
+    for when, value in sorted(disturbances):
+        tau[first_step_at(when, 0.0, h):] = value
+    e_a, gains = 0.0, (0.0,) * 6
+    rows = []
+    for k in range(steps + 1):
+        z = loop.plant.z
+        omega1, omega2 = float(z[1]), float(z[3])
+        if k < steps:
+            seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
+            out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
+            e_a, gains = out.e_a, out.gains
+        rows.append((k * h, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
+    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])
 
 
 def _time(value: float | None) -> float:

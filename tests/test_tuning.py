@@ -10,10 +10,10 @@ import pytest
 
 from controller_src.variables import FUZZY_DEFAULTS, PID_DEFAULTS
 from flexjoint.cli import main
-from flexjoint.closed_loop import ClosedLoop, simulate_loop
+from flexjoint.closed_loop import ClosedLoop
 from flexjoint.fmi_host import ExtractedFmu
 from flexjoint.params import load_parameter_file
-from flexjoint.tuning import BOUNDS, TuningCase, case_cost, tune
+from flexjoint.tuning import BOUNDS, TuningCase, case_cost, simulate_loop, tune
 
 REF = math.radians(2000.0)
 H = 0.005
