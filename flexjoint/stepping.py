@@ -233,7 +233,7 @@ class StepPlan:
             if wire.out_count and wire.get_real(wire.component, wire.out_refs, wire.out_count,
                                                 wire.out_values) > OK_STATUS:
                 self._fail(wire, "fmi2GetReal", self.e.start_time)
-            ins = wire.instance.get(wire.driven) if wire.driven else []
+            ins = self._read(wire.name, wire.driven) if wire.driven else []
             first[wire.name] = (list(wire.out_values), ins)
         return first
 
@@ -297,7 +297,15 @@ class StepPlan:
         return rows
 
     def _constant(self, instance: str, variable: str) -> float:
-        return self.instances[instance].get([variable])[0]
+        return self._read(instance, [variable])[0]
+
+    def _read(self, instance: str, names: list[str]) -> list[float]:
+        """Values by name; an FMU refusing fmi2GetReal becomes a SimulationError."""
+        try:
+            return self.instances[instance].get(names)
+        except FMICallException as exc:
+            raise SimulationError(refusal(instance, self.instances[instance],
+                                          self.e.start_time, exc)) from None
 
 
 def _inputs_and_outputs(instances: Mapping[str, FmuInstance]) -> list[str]:
