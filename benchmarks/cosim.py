@@ -8,7 +8,6 @@ instances are reset between repeats, as a tuner would use it):
 * the same master stepping two trivial pass-through pythonfmu FMUs with the same inputs,
   outputs, connections and recorded columns, and the ratio (target <= 1.5).
 
-Until the ``FuzzyPID`` FMU exists, the controller is a pass-through stand-in (it says so).
 Run: ``python benchmarks/cosim.py``.
 """
 
@@ -25,44 +24,39 @@ sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
 from passthrough import build_passthrough
 
-from flexjoint.build import SPEC_FACTORIES, build_fmu, specs
+from flexjoint.build import specs
 from flexjoint.master import Experiment, Master
 from flexjoint.runner import experiment_for, prepare
 
-REPEATS = 5
-ROLES = {
-    "controller": (("omega_ref", "omega2", "omega1"),
-                   ("e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")),
-    "plant": (("e_a", "tau_d2"), ("theta1", "omega1", "theta2", "omega2", "i_d")),
-}
-"""Instance -> (inputs, outputs) of the fig8 FMUs, mirrored by the pass-through FMUs."""
-FIG8_WIRING = {"plant.e_a": "controller.e_a", "controller.omega2": "plant.omega2",
-               "controller.omega1": "plant.omega1"}
+REPEATS = 7
+ROLES = {instance: tuple(tuple(row[0] for row in specs()[model].variables if row[1] == kind)
+                         for kind in ("input", "output"))
+         for instance, model in (("controller", "FuzzyPID"), ("plant", "FlexibleJointPlant"))}
+"""Instance -> (inputs, outputs) of the fig8 FMUs, from their variable tables."""
 
 
-def best_time(master: Master, experiment: Experiment) -> float:
-    """Seconds of the fastest of REPEATS simulations (after one warm-up run)."""
-    master.simulate(experiment)
-    best = float("inf")
+def best_times(master: Master, experiments: list[Experiment]) -> list[float]:
+    """Fastest of REPEATS simulations of each experiment, the repeats interleaved.
+
+    Interleaving makes both figures see the same moments of a shared machine, so their ratio
+    does not follow its speed from one second to the next.
+    """
+    for experiment in experiments:
+        master.simulate(experiment)  # warm-up: extraction, imports, caches
+    best = [float("inf")] * len(experiments)
     for _ in range(REPEATS):
-        start = time.perf_counter()
-        master.simulate(experiment)
-        best = min(best, time.perf_counter() - start)
+        for index, experiment in enumerate(experiments):
+            start = time.perf_counter()
+            master.simulate(experiment)
+            best[index] = min(best[index], time.perf_counter() - start)
     return best
 
 
 def fig8_fuzzy_experiment(fmu_dir: Path) -> tuple[Experiment, str]:
-    """The fig8 ``fuzzy_pid`` run; with no FuzzyPID FMU yet, a pass-through controller."""
-    if "FuzzyPID" in SPEC_FACTORIES:
-        [(scenario, infos)] = prepare([ROOT / "scenarios" / "fig8_step.toml"], fmu_dir)
-        run = next(r for r in scenario.runs if r.name == "fuzzy_pid")
-        return experiment_for(scenario, run, infos[run.name]), "FuzzyPID + FlexibleJointPlant"
-    plant = build_fmu(specs()["FlexibleJointPlant"], fmu_dir)
-    reference = Experiment({"controller": plant, "plant": plant}, FIG8_WIRING,
-                           inputs={"controller.omega_ref": 34.906585, "plant.tau_d2": 0.0},
-                           stop_time=10.0, step_size=0.005)
-    return (with_pass_through(reference, fmu_dir, ["controller"]),
-            "pass-through controller stand-in (no FuzzyPID FMU yet) + FlexibleJointPlant")
+    """The ``fuzzy_pid`` run of ``scenarios/fig8_step.toml``, as the scenario runner builds it."""
+    [(scenario, infos)] = prepare([ROOT / "scenarios" / "fig8_step.toml"], fmu_dir)
+    run = next(r for r in scenario.runs if r.name == "fuzzy_pid")
+    return experiment_for(scenario, run, infos[run.name]), "FuzzyPID + FlexibleJointPlant"
 
 
 def with_pass_through(reference: Experiment, fmu_dir: Path, instances: list[str]
@@ -96,8 +90,7 @@ def main() -> None:
         fmu_dir = Path(tmp)
         fuzzy, what = fig8_fuzzy_experiment(fmu_dir)
         trivial = with_pass_through(fuzzy, fmu_dir, ["controller", "plant"])
-        fuzzy_time = best_time(master, fuzzy)
-        trivial_time = best_time(master, trivial)
+        fuzzy_time, trivial_time = best_times(master, [fuzzy, trivial])
     simulated = fuzzy.stop_time - fuzzy.start_time
     print(f"fig8 fuzzy run: {what}, {fuzzy.step_count()} steps, {fuzzy.ordering}")
     print(f"fig8 fuzzy run            : {fuzzy_time * 1e3:8.1f} ms  "
