@@ -135,11 +135,12 @@ class TableSlave(Fmi2Slave):
             return self._refusal
         if self._phase != "stepping":
             return f"doStep called in state '{self._phase}' (initialize the FMU first)"
-        if not (math.isfinite(step_size) and step_size > 0.0):
+        if not 0.0 < step_size < math.inf:  # False for NaN too
             return f"step size {step_size!r} must be finite and > 0"
-        if not math.isfinite(current_time):
+        if not -math.inf < current_time < math.inf:
             return f"current time {current_time!r} is not finite"
-        if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
+        tolerance = 1e-9 * max(1.0, abs(self._time))
+        if not -tolerance <= current_time - self._time <= tolerance:
             return f"current time {current_time!r} does not match the FMU's time {self._time!r}"
         for name in self._inputs:
             if not math.isfinite(getattr(self, name)):

@@ -247,17 +247,18 @@ class PlantIntegrator:
                 if g1 < 0.0 or g0 < 0.0:
                     return True
             else:
-                g0, g1 = m * self.z[_OMEGA[j]], m * r[_OMEGA[j]]
+                k = _OMEGA[j]
+                g0, g1 = m * r[17 + j], m * r[k]
                 slope = max(abs(r[5 + j]), abs(r[11 + j]))
                 if g1 <= 0.0:
                     return True
-            if min(g0, g1) < slope * t:
+            if (min(g1, g0)) < slope * t:
                 return True
         return False
 
     def _step_matrix(self, t: float, cache: bool) -> np.ndarray:
         """Rows: x(t) (5), omega' at 0 (2), torque at t (2), torque' at 0 (2),
-        omega' at t (2), torque' at t (2), torque at 0 (2); all linear in ``z``."""
+        omega' at t (2), torque' at t (2), torque at 0 (2), omega at 0 (2); linear in ``z``."""
         if cache and abs(t - self._cached_step) <= _SAME_STEP * self._cached_step:
             t = self._cached_step  # a master's time arithmetic jitters h by an ulp or so
         key = (self.modes[0] == 0, self.modes[1] == 0, t)
@@ -270,6 +271,7 @@ class PlantIntegrator:
             q = np.vstack([
                 pg, omega_rate, self._torque_z @ z_end, torque_rate,
                 omega_rate @ z_end, torque_rate @ z_end, self._torque_z,
+                np.eye(9)[list(_OMEGA), :],
             ])
             if cache:
                 if len(self._cache) > 64:

@@ -7,7 +7,7 @@ beside the shared FMI shell under one bundle package (hence the ``..`` import).
 from __future__ import annotations
 
 from ..fmi_shell import TableSlave
-from .core import STATE_NAMES, PlantIntegrator, build_model
+from .core import PlantIntegrator, build_model
 from .parameters import validate
 from .variables import DESCRIPTION, START_VALUES, VARIABLES
 
@@ -36,8 +36,7 @@ class FlexibleJointPlant(TableSlave):
         self._store_outputs()
 
     def _store_outputs(self) -> None:
-        for name, value in zip(STATE_NAMES, self._plant.z[:5].tolist()):
-            setattr(self, name, value)
+        self.theta1, self.omega1, self.theta2, self.omega2, self.i_d = self._plant.z[:5].tolist()
 
     def _internal_state(self) -> list[float]:
         return self._plant.state_list()
