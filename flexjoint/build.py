@@ -171,17 +171,12 @@ def _loop_spec() -> FmuSpec:
 
 
 def _validate_loop(values: dict[str, float]) -> list[str]:
-    """The loop's checks: the plant's on its parameters, FuzzyPID's on the rest, the period."""
+    """The loop FMU's own checks (``loop_src.variables.check_loop``) with the repository's cores."""
     from controller_src.fuzzy_pid import validate_fuzzy_pid_parameters
+    from loop_src.variables import check_loop
     from plant_src.parameters import DEFAULTS, validate
 
-    period = values.get("control_period", 1.0)
-    rest = {k: v for k, v in values.items() if k not in DEFAULTS and k != "control_period"}
-    problems = validate({k: v for k, v in values.items() if k in DEFAULTS})
-    problems += validate_fuzzy_pid_parameters(rest)
-    if not period > 0.0:
-        problems.append(f"control_period = {period!r} must be > 0")
-    return problems
+    return check_loop(values, list(DEFAULTS), validate, validate_fuzzy_pid_parameters)
 
 
 SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {
@@ -421,13 +416,21 @@ def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -
 
 
 def build_all(out_dir: Path = FMU_DIR, parameter_file: Path | None = None,
-              models: Iterable[str] | None = None) -> list[Path]:
-    """Build every FMU (or the named ones) into ``out_dir``; return their paths."""
+              models: Iterable[str] | None = None,
+              on_built: Callable[[Path], object] | None = None) -> list[Path]:
+    """Build every FMU (or the named ones) into ``out_dir``; return their paths.
+
+    The parameter file is read and checked once, before anything is built; ``on_built`` is
+    called with each FMU's path as it is written (for a progress display).
+    """
     baked = baked_values(parameter_file)
     all_specs = specs()
-    chosen = list(models) if models else list(all_specs)
-    return [build_fmu(all_specs[name], out_dir, _start_values(all_specs[name], baked))
-            for name in chosen]
+    paths = []
+    for name in list(models) if models else list(all_specs):
+        paths.append(build_fmu(all_specs[name], out_dir, _start_values(all_specs[name], baked)))
+        if on_built is not None:
+            on_built(paths[-1])
+    return paths
 
 
 def _start_values(spec: FmuSpec, baked: ParameterSet) -> dict[str, float]:

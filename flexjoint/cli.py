@@ -24,9 +24,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     models = args.only or list(specs())
     with Progress(len(models), "build") as progress:
-        for model in models:
-            path = build_all(args.output_dir, args.params, [model])[0]
-            progress.advance(f"{path}")
+        build_all(args.output_dir, args.params, models,
+                  on_built=lambda path: progress.advance(str(path)))
     if args.cross_check is not None:
         from .cross_check import write_cross_check
         write_cross_check(args.cross_check, {m: args.output_dir / f"{m}.fmu" for m in models})

@@ -9,8 +9,6 @@ the inputs held; any other step is refused with a logged reason.
 
 from __future__ import annotations
 
-import math
-
 from ..closed_loop import ClosedLoop
 from ..controller_src.fuzzy_pid import validate_fuzzy_pid_parameters
 from ..controller_src.pid import PidState
@@ -19,7 +17,7 @@ from ..fmi_shell import TableSlave
 from ..plant_src.core import STATE_NAMES
 from ..plant_src.parameters import validate as validate_plant
 from ..plant_src.variables import START_VALUES, VARIABLES
-from .variables import DESCRIPTION, loop_defaults, loop_variables
+from .variables import DESCRIPTION, check_loop, loop_defaults, loop_variables
 
 _PLANT = tuple(r[0] for r in VARIABLES if r[1] == "parameter")
 _CONTROLLER = tuple(r[0] for r in FUZZY_VARIABLES if r[1] == "parameter")
@@ -47,11 +45,8 @@ class FlexibleJointLoop(TableSlave):
         return {name: getattr(self, name) for name in _CONTROLLER}
 
     def _check_parameters(self) -> list[str]:
-        problems = validate_plant(self._plant_params())
-        problems += validate_fuzzy_pid_parameters(self._controller_params())
-        if not (math.isfinite(self.control_period) and self.control_period > 0.0):
-            problems.append(f"control_period = {self.control_period!r} must be finite and > 0")
-        return problems
+        return check_loop(self.parameter_values(), _PLANT, validate_plant,
+                          validate_fuzzy_pid_parameters)
 
     def _start(self) -> None:
         self._loop = ClosedLoop("FuzzyPID", self._controller_params(), self._plant_params())

@@ -10,7 +10,8 @@ takes the two tables as arguments so that it imports no sibling package.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 
 __all__ = [
     "CONTROL_PERIOD",
@@ -18,6 +19,7 @@ __all__ = [
     "DESCRIPTION",
     "INPUTS",
     "MODEL_NAME",
+    "check_loop",
     "loop_defaults",
     "loop_variables",
 ]
@@ -73,3 +75,21 @@ def loop_variables(plant: Sequence[Row], controller: Sequence[Row]) -> tuple[Row
 def loop_defaults(plant: Mapping[str, float], controller: Mapping[str, float]) -> dict[str, float]:
     """The start values of the loop's parameters: both sets and ``control_period``."""
     return {**plant, **controller, "control_period": CONTROL_PERIOD}
+
+
+def check_loop(values: Mapping[str, float], plant_names: Sequence[str],
+               validate_plant: Callable[[dict[str, float]], list[str]],
+               validate_controller: Callable[[dict[str, float]], list[str]]) -> list[str]:
+    """Every problem with the loop's parameters: the plant's checks on the plant's names,
+    the controller's on the rest, and ``control_period`` finite and > 0.
+
+    The two validators come as arguments, so that this module imports no sibling package.
+    """
+    plant = {k: v for k, v in values.items() if k in plant_names}
+    controller = {k: v for k, v in values.items()
+                  if k not in plant_names and k != "control_period"}
+    problems = validate_plant(plant) + validate_controller(controller)
+    period = values.get("control_period", 1.0)
+    if not (math.isfinite(period) and period > 0.0):
+        problems.append(f"control_period = {period!r} must be finite and > 0")
+    return problems
