@@ -73,23 +73,27 @@ def check_parameter_table(
     Raises
     ------
     UserError
-        Naming the file, the key ``[model].name`` and what is wrong.
+        One line naming, for every problem, the file, the key ``[model].name`` and what is
+        wrong.
     """
     values: dict[str, float] = {}
+    problems = []
     for key, value in table.items():
         where = f"{source}: [{model_name}].{key}"
         if key not in known:
-            raise UserError(f"{where}: unknown parameter (known: {', '.join(sorted(known))})")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise UserError(f"{where}: {value!r} is not a number")
-        if not math.isfinite(value):
-            raise UserError(f"{where}: {value!r} is not finite")
-        values[key] = float(value)
-    if validate is not None:
-        merged = {**known, **values}
-        for problem in validate(merged):
+            problems.append(f"{where}: unknown parameter (known: {', '.join(sorted(known))})")
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            problems.append(f"{where}: {value!r} is not a number")
+        elif not math.isfinite(value):
+            problems.append(f"{where}: {value!r} is not finite")
+        else:
+            values[key] = float(value)
+    if validate is not None and not problems:
+        for problem in validate({**known, **values}):
             key = problem.split(" ", 1)[0]
-            raise UserError(f"{source}: [{model_name}].{key}: {problem}")
+            problems.append(f"{source}: [{model_name}].{key}: {problem}")
+    if problems:
+        raise UserError("; ".join(problems))  # every problem at once, each naming its key
     return values
 
 

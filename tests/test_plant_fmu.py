@@ -218,3 +218,13 @@ def test_run_keeps_an_fmu_built_with_a_parameter_file(tmp_path):
     assert path.stat().st_mtime_ns == before
     starts = {v.name: v.start for v in fmpy.read_model_description(str(path)).modelVariables}
     assert float(starts["K"]) == 0.002
+
+
+def test_every_problem_of_a_params_file_is_reported_at_once(tmp_path, capsys):
+    params = tmp_path / "bad.toml"
+    params.write_text("[FlexibleJointPlant]\nKx = 1.0\nK = 'stiff'\n")
+    assert main(["build", "-o", str(tmp_path / "out"), "--params", str(params)]) == 2
+    err = capsys.readouterr().err
+    assert "[FlexibleJointPlant].Kx: unknown parameter" in err
+    assert "[FlexibleJointPlant].K: 'stiff' is not a number" in err
+    assert len(err.strip().splitlines()) == 1
