@@ -6,7 +6,8 @@ the FMUs, without FMI):
 
 ``J = ITAE + settling_time_s + 0.5 * overshoot_pct``
 ``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
-``    + rms_deviation_pct``  (cases with noise on the measured speed, RMS after it starts)
+``    + NOISE_WEIGHT * rms_deviation_pct``  (cases with noise on the measured speed, RMS
+after it starts)
 
 where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
 the times and percentages are those of :mod:`flexjoint.metrics` (a response that never
@@ -43,6 +44,9 @@ BOUNDS: dict[str, dict[str, tuple[float, float]]] = {
 BOUNDS["FuzzyPID"] = {**BOUNDS["PID"], "q_e": (0.0, 1.0), "q_de": (0.0, 0.05),
                       "s_Kp": (-2.0, 2.0), "s_Ki": (-100.0, 100.0), "s_Kd": (-0.1, 0.1)}
 """The search box of each controller's parameters (SI, as in the FMUs)."""
+
+NOISE_WEIGHT = 1.0
+"""Weight of the RMS deviation (%) under measurement noise in the cost."""
 
 FIXED = {"u_max": 24.0}
 """Parameters the tuner does not search."""
@@ -94,7 +98,7 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) ->
     if load_step is not None:
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
     if case.noise_start is not None:
-        cost += m["rms_deviation_pct"]
+        cost += NOISE_WEIGHT * m["rms_deviation_pct"]
     return cost
 
 
