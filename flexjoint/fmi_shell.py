@@ -94,17 +94,25 @@ class TableSlave(Fmi2Slave):
         self._guard(self._setup, start_time)
 
     def _setup(self, start_time: float) -> None:
+        if self._out_of_order("setupExperiment", ("instantiated",)):
+            return
+        if not math.isfinite(start_time):
+            self._log_error(f"setupExperiment: start time {start_time!r} is not finite; "
+                            "the FMU starts at 0")
         self._time = float(start_time) if math.isfinite(start_time) else 0.0
 
     def enter_initialization_mode(self) -> None:
         """Enter initialization: parameters and inputs may still be set."""
-        self._phase = "initialization"
+        if not self._out_of_order("enterInitializationMode", ("instantiated",)):
+            self._phase = "initialization"
 
     def exit_initialization_mode(self) -> None:
         """Check the parameters and start the model; log every problem as an error."""
         self._guard(self._exit_initialization)
 
     def _exit_initialization(self) -> None:
+        if self._out_of_order("exitInitializationMode", ("initialization",)):
+            return
         problems = self._check_parameters()
         self._phase = "stepping"
         if problems:
@@ -114,7 +122,16 @@ class TableSlave(Fmi2Slave):
 
     def terminate(self) -> None:
         """End the simulation; further steps are refused."""
+        self._out_of_order("terminate", ("initialization", "stepping"))
         self._phase = "terminated"
+
+    def _out_of_order(self, call: str, allowed: tuple[str, ...]) -> bool:
+        """Log an error and return True when ``call`` is not allowed in the current state."""
+        if self._phase in allowed:
+            return False
+        self._log_error(f"{call} called in state '{self._phase}' (allowed in: "
+                        f"{', '.join(allowed)}); the call is ignored")
+        return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Advance by ``step_size``; False (fmi2Discard) with a logged reason when refused."""
@@ -194,6 +211,39 @@ class TableSlave(Fmi2Slave):
             else:
                 values.append(float(getattr(self, entry[0])))
         return values
+
+    # --- the types these FMUs do not have: every reference is unknown ---------------------
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        """Log that these FMUs have no Integer variables; read 0 (pythonfmu returns fmi2OK)."""
+        self._no_such_type("getInteger", vrs)
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """Log that these FMUs have no Boolean variables; read False."""
+        self._no_such_type("getBoolean", vrs)
+        return [False] * len(vrs)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        """Log that these FMUs have no String variables; read ''."""
+        self._no_such_type("getString", vrs)
+        return [""] * len(vrs)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        """Log that these FMUs have no Integer variables; nothing changes."""
+        self._no_such_type("setInteger", vrs)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """Log that these FMUs have no Boolean variables; nothing changes."""
+        self._no_such_type("setBoolean", vrs)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """Log that these FMUs have no String variables; nothing changes."""
+        self._no_such_type("setString", vrs)
+
+    def _no_such_type(self, call: str, vrs: list[int]) -> None:
+        if len(vrs):
+            self._guard(self._log_error, f"{call}: no variable of this type, value "
+                        f"references {list(vrs)[:8]} ignored")
 
     # --- FMU state -----------------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:

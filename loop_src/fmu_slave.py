@@ -23,6 +23,9 @@ _PLANT = tuple(r[0] for r in VARIABLES if r[1] == "parameter")
 _CONTROLLER = tuple(r[0] for r in FUZZY_VARIABLES if r[1] == "parameter")
 _GAINS = ("dKp", "dKi", "dKd", "Kp", "Ki", "Kd")
 _WHOLE = 1e-9  # relative tolerance on "a whole multiple of control_period"
+MAX_PERIODS = 1_000_000
+"""The most control periods one doStep runs (83 min at 5 ms, some seconds of CPU): a longer
+step (a host's ``doStep(t, 1e300)``) would hang the host, so it is refused."""
 
 
 class FlexibleJointLoop(TableSlave):
@@ -59,8 +62,13 @@ class FlexibleJointLoop(TableSlave):
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
         reason = super()._step_problem(current_time, step_size)
-        if reason or self._periods(step_size):
+        if reason:
             return reason
+        if step_size > MAX_PERIODS * self.control_period:
+            return (f"communication step {step_size!r} s is more than {MAX_PERIODS} control "
+                    f"periods of {self.control_period!r} s; split it into shorter steps")
+        if self._periods(step_size):
+            return ""
         return (f"communication step {step_size!r} s is not a whole multiple of "
                 f"control_period = {self.control_period!r} s")
 

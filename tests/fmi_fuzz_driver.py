@@ -1,0 +1,216 @@
+"""Child process of the FMI call fuzzer: replays sequences of FMI calls on one FMU.
+
+Run as ``python tests/fmi_fuzz_driver.py FMU_PATH``.  It reads batches from stdin, one JSON
+line each: ``{"sequences": [[call, ...], ...]}``, and answers each batch with one JSON line
+``{"results": [...]}``, one result per sequence.  A crash of the FMU kills this process, which
+the parent sees as an exit code or a signal.
+
+A call is a JSON list ``[name, *arguments]``:
+
+``["setup", start]``, ``["enter"]``, ``["exit"]``, ``["terminate"]``, ``["reset"]``,
+``["set", vrs, values]``, ``["get", vrs]``, ``["step", time_offset, step_size]`` (the current
+communication point is the driver's notion of the FMU time plus ``time_offset``),
+``["seti", vrs, ints]``, ``["geti", vrs]``, ``["setb", vrs, bools]``, ``["getb", vrs]``,
+``["sets", vrs, strings]``, ``["gets", vrs]``, ``["save"]``, ``["restore"]``,
+``["serialize"]``.
+
+Each sequence runs on a fresh instance.  Its result holds, per call, the FMI status (0 for
+OK or Warning, as fmpy raises only above Warning), the statuses of the messages the FMU
+logged during the call, and the first such message.  After the sequence the instance is
+reset with ``fmi2Reset`` and runs the canonical trajectory (:func:`canonical`), whose outputs
+are returned for comparison with those of a fresh instance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any
+
+from fmpy import calloc as fmpy_calloc
+from fmpy import free as fmpy_free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+from flexjoint.fmi_host import ExtractedFmu, LogEntry
+
+CANONICAL_STEPS = 8
+
+
+def _status(call: Any, *args: Any) -> tuple[int, Any]:
+    """Run an fmpy call; return (status, value) with status 0 for OK or Warning."""
+    try:
+        return 0, call(*args)
+    except FMICallException as exc:
+        return int(exc.status), None
+
+
+class Instance:
+    """One FMU instance on the driver's one loaded library, with the messages it logged."""
+
+    def __init__(self, slave: FMU2Slave, callbacks: fmi2CallbackFunctions,
+                 log: list[LogEntry]) -> None:
+        self.slave, self.log = slave, log
+        log.clear()
+        slave.instantiate(callbacks=callbacks, loggingOn=True)
+
+    def free(self) -> None:
+        """Free the instance, keeping the library loaded for the next one."""
+        self.slave.fmi2FreeInstance(self.slave.component)
+
+
+def canonical(inst: Instance, md: Any) -> dict[str, Any]:
+    """Initialize, drive a few steps with fixed inputs, return statuses and all real values.
+
+    Parameters
+    ----------
+    inst : Instance
+        A freshly instantiated or reset instance.
+    md : ModelDescription
+        The FMU's model description.
+
+    Returns
+    -------
+    dict
+        ``statuses`` of the calls and ``values``: every variable after each step, as
+        ``repr`` strings so that NaN and -0.0 compare exactly.
+    """
+    refs = [v.valueReference for v in md.modelVariables]
+    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    slave = inst.slave
+    statuses = [_status(slave.setupExperiment, None, 0.0)[0],
+                _status(slave.enterInitializationMode)[0],
+                _status(slave.exitInitializationMode)[0]]
+    values = []
+    t = 0.0
+    for k in range(CANONICAL_STEPS):
+        drive = [1.5 + 0.25 * k - 0.75 * i for i in range(len(inputs))]
+        statuses.append(_status(slave.setReal, inputs, drive)[0])
+        statuses.append(_status(slave.doStep, t, 0.005)[0])
+        t += 0.005
+        status, got = _status(slave.getReal, refs)
+        statuses.append(status)
+        values.append([repr(x) for x in got] if got is not None else None)
+    return {"statuses": statuses, "values": values}
+
+
+class Replayer:
+    """Replays call sequences on instances of one extracted FMU."""
+
+    def __init__(self, fmu: ExtractedFmu) -> None:
+        self.md = md = fmu.model_description
+        self.log: list[LogEntry] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy_calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy_free)
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=fmu.directory,
+                               modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName="fuzz")
+
+    def _on_log(self, env: object, instance: bytes, status: int, category: bytes,
+                message: bytes) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        self.log.append(LogEntry(int(status), "", text))
+
+    def instantiate(self) -> Instance:
+        """A new instance of the FMU."""
+        return Instance(self.slave, self._callbacks, self.log)
+
+    def run_sequence(self, calls: list[list[Any]]) -> dict[str, Any]:
+        """Run one sequence on a fresh instance, then reset it and run :func:`canonical`.
+
+        Parameters
+        ----------
+        calls : list of list
+            The calls, as described in the module docstring.
+
+        Returns
+        -------
+        dict
+            ``calls``: ``[status, logged statuses, first message]`` per call;
+            ``reset``: the status of ``fmi2Reset``; ``canonical``: its result.
+        """
+        inst = self.instantiate()
+        states: list[Any] = []
+        clock = {"t": 0.0}
+        out = []
+        for call in calls:
+            before = len(inst.log)
+            status = self._call(inst, call, states, clock)
+            new = inst.log[before:]
+            out.append([status, [e.status for e in new], new[0].message if new else ""])
+        for state in states:
+            _status(inst.slave.freeFMUstate, state)
+        reset = _status(inst.slave.reset)[0]
+        result = {"calls": out, "reset": reset, "canonical": canonical(inst, self.md)}
+        _status(inst.slave.terminate)
+        inst.free()
+        return result
+
+    def _call(self, inst: Instance, call: list[Any], states: list[Any],
+              clock: dict[str, float]) -> int:
+        slave = inst.slave
+        name, args = call[0], call[1:]
+        if name == "setup":
+            status = _status(slave.setupExperiment, None, args[0])[0]
+            if status == 0 and math.isfinite(args[0]):
+                clock["t"] = args[0]
+            return status
+        if name == "step":
+            status = _status(slave.doStep, clock["t"] + args[0], args[1])[0]
+            if status == 0:
+                clock["t"] = clock["t"] + args[0] + args[1]
+            return status
+        if name == "reset":
+            clock["t"] = 0.0
+            return _status(slave.reset)[0]
+        if name == "save":
+            status, state = _status(slave.getFMUstate)
+            if status == 0:
+                states.append(state)
+            return status
+        if name == "restore":
+            return _status(slave.setFMUstate, states[-1])[0] if states else 0
+        if name == "serialize":
+            return _status(slave.serializeFMUstate, states[-1])[0] if states else 0
+        simple = {"enter": slave.enterInitializationMode, "exit": slave.exitInitializationMode,
+                  "terminate": slave.terminate, "set": slave.setReal, "get": slave.getReal,
+                  "seti": slave.setInteger, "geti": slave.getInteger,
+                  "setb": slave.setBoolean, "getb": slave.getBoolean,
+                  "sets": slave.setString, "gets": slave.getString}
+        return _status(simple[name], *args)[0]
+
+
+def main() -> int:
+    """Serve batches from stdin until it closes."""
+    fmu = ExtractedFmu(sys.argv[1])
+    replayer = Replayer(fmu)
+    try:
+        for line in sys.stdin:
+            batch = json.loads(line)
+            results = [replayer.run_sequence(seq) for seq in batch["sequences"]]
+            if batch.get("fresh_canonical"):
+                fresh = replayer.instantiate()
+                reference = canonical(fresh, replayer.md)
+                _status(fresh.slave.terminate)
+                fresh.free()
+            else:
+                reference = None
+            sys.stdout.write(json.dumps({"results": results, "fresh": reference}) + "\n")
+            sys.stdout.flush()
+    finally:
+        replayer.slave.freeLibrary()
+        fmu.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
