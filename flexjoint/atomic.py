@@ -7,10 +7,15 @@ one; a failed write leaves nothing behind.
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
-__all__ = ["write_atomically", "write_text_atomically"]
+__all__ = ["write_atomically", "write_folder_atomically", "write_text_atomically"]
+
+T = TypeVar("T")
 
 
 def write_atomically(path: str | Path, write: Callable[[Path], object]) -> Path:
@@ -42,3 +47,53 @@ def write_atomically(path: str | Path, write: Callable[[Path], object]) -> Path:
 def write_text_atomically(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return write_atomically(path, lambda partial: partial.write_text(text, encoding="utf-8"))
+
+
+def write_folder_atomically(folder: str | Path, write: Callable[[Path], T]) -> T:
+    """Call ``write(staging)`` on a staging folder beside ``folder``, then swap it in.
+
+    A new folder appears by one rename; an existing one is moved aside and replaced, so no
+    old file survives in it.  A failed or interrupted write removes the staging folder, so a
+    reader sees the complete previous folder, the complete new one, or (with no previous
+    one) nothing.  A staging folder left by a killed process has a dot-prefixed name.
+
+    Parameters
+    ----------
+    folder : path-like
+        The folder to produce; its parent is created when missing.
+    write : callable
+        Writes every file into the folder it is given; its result is returned.
+
+    Returns
+    -------
+    object
+        What ``write`` returned.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    try:
+        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the results are not
+        result = write(staging)
+        _swap_in(staging, folder)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return result
+
+
+def _swap_in(staging: Path, folder: Path) -> None:
+    """Put the complete new folder in place of the old one."""
+    if not folder.exists():
+        os.replace(staging, folder)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
+    os.replace(folder, old / folder.name)
+    os.replace(staging, folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

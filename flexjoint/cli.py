@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_parser(sub)
     from .tune_command import add_parser as add_tune_parser
     add_tune_parser(sub)
+    from .sweep_command import add_parser as add_sweep_parser
+    add_sweep_parser(sub)
     from .interop_command import add_parsers as add_interop_parsers
     add_interop_parsers(sub)
     from .identify_command import add_parsers as add_identify_parsers
@@ -115,6 +117,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except UserError as exc:
         print(f"flexjoint {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path the user gave that cannot be read or written
+        if exc.filename is None:
+            raise  # not about a path (a full disk ...): not the user's input
+        name = exc.filename2 if exc.filename2 is not None else exc.filename
+        print(f"flexjoint {args.command}: error: {name}: {exc.strerror or exc}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"flexjoint {args.command}: interrupted", file=sys.stderr)

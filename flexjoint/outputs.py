@@ -1,9 +1,8 @@
 """Writing a scenario's results: ``RUN.csv`` per run, ``metrics.json`` and PNG plots.
 
-Writing is atomic.  Everything is written into a staging folder beside the output folder;
-a new output folder then appears by one rename, and in an existing one each file is
-replaced by ``os.replace``.  A failed or interrupted write removes the staging folder, so no
-partial file or folder is left behind.
+Writing is atomic (:func:`flexjoint.atomic.write_folder_atomically`): everything is written
+into a staging folder beside the output folder, which then takes the output folder's place;
+a failed or interrupted write leaves the previous folder, or nothing.
 
 Plots follow the shipped scenarios' names (DESIGN.md): ``speed.png`` shows the speed of joint
 II, ``plant.omega2`` (or the scenario's metrics output), in deg/s for every run (with
@@ -15,15 +14,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from fmpy.util import write_csv
 
+from .atomic import write_folder_atomically
 from .runner import RunResult, metrics_document
 from .scenario import Scenario
 
@@ -50,33 +47,9 @@ def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]
         The files written, in ``folder``.
     """
     folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
-    try:
-        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the results are not
-        names = _write_all(staging, scenario, results)
-        _swap_in(staging, folder)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+    names = write_folder_atomically(folder, lambda staging: _write_all(staging, scenario,
+                                                                       results))
     return [folder / name for name in names]
-
-
-def _swap_in(staging: Path, folder: Path) -> None:
-    """Put the complete new folder in place of the old one (no old file survives in it)."""
-    if not folder.exists():
-        os.replace(staging, folder)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
-    os.replace(folder, old / folder.name)
-    os.replace(staging, folder)
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _write_all(staging: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[str]:

@@ -102,9 +102,10 @@ def experiment_for(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
     Experiment
     """
     inputs = dict(run.inputs)
-    if run.steady_state_input:
-        inputs[run.steady_state_input] = _steady_state_value(scenario, run, infos)
     extra = {k: v for k, v in (parameters or {}).items() if _exists(k, infos)}
+    if run.steady_state_input:
+        inputs[run.steady_state_input] = _steady_state_value(
+            scenario, run, infos, {**run.parameters, **extra})
     return Experiment(
         instances={name: info.path for name, info in infos.items()},
         connections=run.connections, parameters={**run.parameters, **extra}, inputs=inputs,
@@ -215,12 +216,14 @@ def _exists(name: str, infos: Mapping[str, FmuInfo]) -> bool:
     return instance in infos and variable in infos[instance].variables
 
 
-def _steady_state_value(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo]) -> float:
-    """The constant plant voltage giving the setpoint speed in steady state (plant_src)."""
+def _steady_state_value(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
+                        parameters: Mapping[str, float]) -> float:
+    """The constant plant voltage giving the setpoint speed in steady state (plant_src), for
+    the plant with ``parameters`` (``instance.variable`` -> value) over its start values."""
     from plant_src.core import steady_state_voltage
 
     instance = run.steady_state_input.partition(".")[0]
     params = infos[instance].start_values()
-    params.update({k.partition(".")[2]: v for k, v in run.parameters.items()
+    params.update({k.partition(".")[2]: v for k, v in parameters.items()
                    if k.partition(".")[0] == instance})
     return steady_state_voltage(params, scenario.setpoint.value)
