@@ -4,12 +4,14 @@ Each scenario contributes its runs whose ``controller`` instance is the chosen m
 setpoint step from rest, its ``tau_d2`` step events, its plant parameter overrides and its
 measurement noise on ``controller.omega2`` (the very samples the master would add).  The cost and the search are those of
 :mod:`flexjoint.tuning`.  The result is a parameter file (``[FuzzyPID]`` or ``[PID]``) that
-``flexjoint build --params`` and scenarios accept.
+``flexjoint build --params`` and scenarios accept.  ``--robust`` tunes over a fixed set of
+sampled plants (:func:`robust_plants`) for the worst case or a percentile of the cost.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +25,11 @@ from .progress import Progress
 from .scenario import Run, Scenario, load_scenario
 from .tuning import BOUNDS, TuningCase, case_cost, tune
 
-__all__ = ["add_parser", "tuning_cases"]
+__all__ = ["DEFAULT_VARY", "add_parser", "robust_plants", "tuning_cases"]
 
 _SUPPORTED_EVENTS = ("plant.tau_d2",)
+DEFAULT_VARY = ("plant.K=0.7:1.3", "plant.J2=0.7:1.3")
+"""The ranges of ``--robust`` without ``--vary``: the paper's uncertain K and J2, +-30 %."""
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -42,6 +46,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="members of the population (default 50, the same for both)")
     parser.add_argument("--generations", type=int, default=40, help="default 40")
     parser.add_argument("--seed", type=int, default=1, help="default 1")
+    robust = parser.add_argument_group(
+        "robust tuning", "optimise the worst case (or a percentile) of the cost over a fixed "
+        "set of plants sampled within ranges (Latin hypercube, the same --seed)")
+    robust.add_argument("--robust", action="store_true", help="tune over sampled plants")
+    robust.add_argument("--vary", action="append", default=None, metavar="plant.NAME=LOW:HIGH",
+                        help="a plant parameter range, factors (plant.K=0.7:1.3) or SI "
+                             "(plant.K=abs:LOW:HIGH); default plant.K=0.7:1.3 and "
+                             "plant.J2=0.7:1.3")
+    robust.add_argument("--plants", type=int, default=8, help="sampled plants (default 8)")
+    robust.add_argument("--percentile", type=float, default=100.0,
+                        help="percentile of the cost over the plants (default 100: worst)")
+    robust.add_argument("--workers", type=int, default=None,
+                        help="processes evaluating candidates (default: the number of cores)")
     parser.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.toml",
                         help="parameter file to write (default tuned_<controller>.toml)")
     parser.set_defaults(func=_cmd_tune)
@@ -56,21 +73,61 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if not cases:
         raise UserError(f"no run of {', '.join(map(str, args.scenarios))} uses the "
                         f"controller {args.controller} (fmus.controller = \"{args.controller}\")")
+    plants = robust_plants(args, cases) if args.robust else None
     with Progress(args.generations, f"tune {args.controller}") as progress:
         result = tune(args.controller, cases, population=args.population,
                       maxiter=args.generations, seed=args.seed,
-                      progress=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"))
+                      progress=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"),
+                      plants=plants, percentile=args.percentile,
+                      workers=args.workers or os.cpu_count() or 1)
     output = args.output or Path(f"tuned_{args.controller}.toml")
     header = (f"flexjoint tune --controller {args.controller} --population {args.population} "
               f"--generations {args.generations} --seed {args.seed}\n"
               f"scenarios: {' '.join(str(p) for p in args.scenarios)}\n"
               f"cost {result.cost:.6f} over {len(cases)} case(s), "
               f"{result.evaluations} evaluations")
+    if plants is not None:
+        header += (f"\nrobust: --vary {' '.join(args.vary or DEFAULT_VARY)} --plants "
+                   f"{args.plants} --percentile {args.percentile:g} (cost over the plants)")
     write_text_atomically(output, format_toml({args.controller: result.params}, header))
     for case_number, case in enumerate(cases, start=1):
         print(f"case {case_number}: cost {case_cost(args.controller, result.params, case):.4f}")
+    if plants is not None:
+        print(f"robust cost (percentile {args.percentile:g} over {len(plants)} plants): "
+              f"{result.cost:.4f}")
     print(f"{output}: {', '.join(f'{k} = {v:.6g}' for k, v in result.params.items())}")
     return 0
+
+
+def robust_plants(args: argparse.Namespace, cases: list[TuningCase]) -> list[dict[str, float]]:
+    """The fixed plant set of ``--robust``: ``--plants`` Latin hypercube samples of the
+    ``--vary`` ranges (factors of the cases' plant values, else of the plant's defaults)."""
+    from plant_src.parameters import DEFAULTS
+
+    from .sweep import parse_vary, sample_table
+
+    if args.plants < 1 or not 0.0 <= args.percentile <= 100.0 or (
+            args.workers is not None and args.workers < 1):
+        raise UserError("--plants and --workers must be >= 1 and --percentile within 0..100")
+    variations = [parse_vary(text) for text in args.vary or DEFAULT_VARY]
+    nominals = []
+    for v in variations:
+        instance, _, name = v.name.partition(".")
+        if instance != "plant" or name not in DEFAULTS:
+            raise UserError(f"--vary {v.text()}: tuning varies plant parameters "
+                            f"(plant.{', plant.'.join(DEFAULTS)})")
+        values = {case.plant_params.get(name, DEFAULTS[name].value) for case in cases}
+        if len(values) > 1 and v.relative:
+            raise UserError(f"--vary {v.text()}: the tuning cases give plant.{name} "
+                            "different values; give an absolute range (abs:LOW:HIGH)")
+        nominals.append(values.pop())
+    table = sample_table(variations, nominals, args.plants, args.seed)
+    plants = [{v.name.partition(".")[2]: float(x) for v, x in zip(variations, row)}
+              for row in table]
+    for plant in plants:
+        for problem in validate_plant(plant):
+            raise UserError(f"--vary: a sampled plant is impossible: {problem}")
+    return plants
 
 
 def tuning_cases(scenario: Scenario, controller: str) -> list[TuningCase]:

@@ -15,10 +15,14 @@ settles costs ``UNSETTLED`` seconds).  So the tuner trades speed (ITAE, settling
 overshoot and against the disturbance's peak and duration.  Both controllers get the same
 budget (population, generations, seed): the PID baseline is the best fixed-gain PID this
 search finds, not a straw man.
+
+Robust tuning (``plants``) charges a candidate the worst (or a high percentile) of that cost
+over a fixed set of sampled plants instead of the nominal one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,7 +36,7 @@ from .events import first_step_at
 from .metrics import response_metrics
 
 __all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "TuningCase", "TuningResult", "case_cost",
-           "simulate_loop", "tune"]
+           "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""
@@ -104,7 +108,9 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) ->
 
 def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
          maxiter: int = 40, seed: int = 1,
-         progress: Callable[[int, float], None] | None = None) -> TuningResult:
+         progress: Callable[[int, float], None] | None = None,
+         plants: Sequence[Mapping[str, float]] | None = None, percentile: float = 100.0,
+         workers: int = 1) -> TuningResult:
     """Search the controller's parameters in :data:`BOUNDS` by differential evolution.
 
     Parameters
@@ -117,19 +123,24 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
         parameters, so both controllers get the same evaluations), generations, seed.
     progress : callable, optional
         Called after each generation with (generation, best cost).
+    plants : sequence of mappings, optional
+        Robust tuning: plant parameter sets (name -> SI value, over each case's own).  The
+        cost of a candidate is then the ``percentile`` of its summed case cost over these
+        plants (100: the worst plant), and the population is updated once per generation
+        (so ``workers`` does not change the result).
+    percentile : float
+        See ``plants``.
+    workers : int
+        Processes evaluating candidates in parallel (robust tuning only).
 
     Returns
     -------
     TuningResult
     """
     names = list(BOUNDS[controller])
-    count = [0]
-
-    def objective(vector: np.ndarray) -> float:
-        count[0] += 1
-        params = dict(zip(names, vector.tolist()))
-        return sum(case_cost(controller, params, case) for case in cases)
-
+    objective = _Objective(controller, tuple(names), tuple(cases),
+                           None if plants is None else tuple(dict(p) for p in plants),
+                           percentile)
     generation = [0]
 
     def callback(intermediate_result) -> None:
@@ -140,10 +151,44 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     bounds = np.array([BOUNDS[controller][n] for n in names])
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(population)
     initial = bounds[:, 0] + unit * (bounds[:, 1] - bounds[:, 0])
+    robust = {} if plants is None else {"updating": "deferred", "workers": max(1, workers)}
     result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
-                                    seed=seed, tol=1e-10, polish=False, callback=callback)
+                                    seed=seed, tol=1e-10, polish=False, callback=callback,
+                                    **robust)
     best = {**FIXED, **cases[0].controller_params, **dict(zip(names, result.x.tolist()))}
-    return TuningResult(controller, best, float(result.fun), count[0])
+    return TuningResult(controller, best, float(result.fun), int(result.nfev))
+
+
+@dataclass(frozen=True)
+class _Objective:
+    """The cost of a parameter vector (picklable, for parallel evaluation)."""
+
+    controller: str
+    names: tuple[str, ...]
+    cases: tuple[TuningCase, ...]
+    plants: tuple[dict[str, float], ...] | None
+    percentile: float
+
+    def __call__(self, vector: np.ndarray) -> float:
+        params = dict(zip(self.names, vector.tolist()))
+        if self.plants is None:
+            return sum(case_cost(self.controller, params, case) for case in self.cases)
+        return robust_cost(self.controller, params, self.cases, self.plants, self.percentile)
+
+
+def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[TuningCase],
+                plants: Sequence[Mapping[str, float]], percentile: float = 100.0) -> float:
+    """The ``percentile`` (100: the worst) over ``plants`` of the summed cost of ``cases``.
+
+    Each plant's parameters go over each case's own plant parameters.  A plant whose
+    response is not finite makes the cost infinite, whatever the percentile.
+    """
+    costs = [sum(case_cost(controller, params, dataclasses.replace(
+        case, plant_params={**case.plant_params, **plant})) for case in cases)
+        for plant in plants]
+    if any(math.isinf(c) for c in costs):
+        return math.inf
+    return float(np.percentile(costs, percentile))
 
 
 def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,

@@ -13,7 +13,7 @@ from flexjoint.cli import main
 from flexjoint.closed_loop import ClosedLoop
 from flexjoint.fmi_host import ExtractedFmu
 from flexjoint.params import load_parameter_file
-from flexjoint.tuning import BOUNDS, TuningCase, case_cost, simulate_loop, tune
+from flexjoint.tuning import BOUNDS, TuningCase, case_cost, robust_cost, simulate_loop, tune
 
 REF = math.radians(2000.0)
 H = 0.005
@@ -85,6 +85,9 @@ def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
 @pytest.mark.parametrize(("edit", "args", "message"), [
     (("[inputs]", "[parameters]\nplant.J2 = -1.0\n\n[inputs]"), [], "J2"),
     (None, ["--seed", "-1"], "--seed >= 0"),
+    (None, ["--robust", "--vary", "controller.Kp0=0.5:2"], "tuning varies plant parameters"),
+    (None, ["--robust", "--percentile", "150"], "--percentile within 0..100"),
+    (None, ["--robust", "--vary", "plant.J2=abs:-1e-5:1e-5"], "J2"),
 ])
 def test_tune_refuses_bad_input_with_exit_2(tmp_path, capsys, edit, args, message):
     text = Path("scenarios/tune_nominal.toml").read_text()
@@ -106,3 +109,28 @@ def test_controller_overrides_of_the_run_are_kept_beneath_the_search():
     loop = ClosedLoop("PID", result.params)
     rows = simulate_loop(loop, REF, 0.5)
     assert np.max(np.abs(rows["e_a"])) <= 12.0
+
+
+PLANTS = ({"K": 0.7 * 1.83e-3, "J2": 1.3 * 2.0e-5}, {"K": 1.3 * 1.83e-3, "J2": 0.7 * 2.0e-5},
+          {"K": 1.83e-3, "J2": 2.0e-5})
+
+
+def test_robust_cost_is_the_percentile_over_plants_of_each_plants_cost():
+    case = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),))
+    each = [case_cost("PID", PID_DEFAULTS, TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),),
+                                                      plant_params=plant))
+            for plant in PLANTS]
+    assert len(set(each)) == 3  # the plants differ
+    assert robust_cost("PID", PID_DEFAULTS, [case], PLANTS) == max(each)
+    assert robust_cost("PID", PID_DEFAULTS, [case], PLANTS, 50.0) == float(np.median(each))
+
+
+@pytest.mark.slow
+def test_robust_tuning_does_not_depend_on_the_number_of_workers():
+    case = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),))
+    one, two = (tune("PID", [case], population=5, maxiter=1, seed=2, plants=PLANTS[:2],
+                     workers=workers) for workers in (1, 2))
+    assert one.params == two.params and one.cost == two.cost
+    assert one.evaluations == 10
+    assert one.cost == pytest.approx(robust_cost("PID", one.params, [case], PLANTS[:2]))
+    assert all(lo <= one.params[n] <= hi for n, (lo, hi) in BOUNDS["PID"].items())

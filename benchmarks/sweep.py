@@ -1,0 +1,87 @@
+"""Throughput of ``flexjoint sweep``: 1 against 2 local workers, and the cost per sample.
+
+Prints, measured in the same run, for a sweep of ``scenarios/fig8_step.toml`` (its three
+runs per sample) over K and J2 within +-30 %:
+
+* samples per second with 1 worker and with 2 workers (the pool of the default executor,
+  worker start-up included), and their ratio (target >= 1.7 on 2 cores);
+* the time per sample with 1 worker against one in-process run of the same sample on a
+  warm master (the best of several), and the overhead (target <= 20 %).
+
+Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT)]
+
+from flexjoint.build import FMU_DIR
+from flexjoint.runner import prepare
+from flexjoint.sweep import evaluate_sample, make_plan, nominal_value, parse_vary, sample_table
+from flexjoint.sweep_exec import LocalPool
+
+SINGLE_REPEATS = 7
+
+
+def plan_for(samples: int, stop_time: float, fmu_dir: Path, folder: Path):
+    """The benchmark's sweep plan: fig8 cut to ``stop_time``, K and J2 within +-30 %."""
+    text = (ROOT / "scenarios" / "fig8_step.toml").read_text()
+    scenario_file = folder / "fig8_step.toml"
+    scenario_file.write_text(text.replace("stop_time = 10.0", f"stop_time = {stop_time}"))
+    [(scenario, infos)] = prepare([scenario_file], fmu_dir)
+    variations = [parse_vary("plant.K=0.7:1.3"), parse_vary("plant.J2=0.7:1.3")]
+    nominals = [nominal_value(scenario, infos, v.name) for v in variations]
+    values = sample_table(variations, nominals, samples, seed=1)
+    return make_plan(scenario, infos, [v.name for v in variations], values)
+
+
+def pool_seconds(plan, workers: int) -> float:
+    """Wall time of the whole sweep on a fresh pool of ``workers`` processes."""
+    start = time.perf_counter()
+    LocalPool(workers).run(plan)
+    return time.perf_counter() - start
+
+
+def single_sample_seconds(plan) -> float:
+    """The best time of one sample run in this process on a warm master."""
+    evaluate_sample(plan, 0)  # extraction and instantiation, not part of a sample
+    best = float("inf")
+    for repeat in range(SINGLE_REPEATS):
+        start = time.perf_counter()
+        evaluate_sample(plan, repeat % plan.count)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main() -> None:
+    """Measure and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=200)
+    parser.add_argument("--stop-time", type=float, default=10.0)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        plan = plan_for(args.samples, args.stop_time, FMU_DIR, Path(folder))
+        single = single_sample_seconds(plan)
+        one = pool_seconds(plan, 1)
+        two = pool_seconds(plan, 2)
+    rate_one, rate_two = args.samples / one, args.samples / two
+    per_sample = one / args.samples
+    print(f"sweep of fig8_step ({args.stop_time:g} s, 3 runs per sample), {args.samples} "
+          "samples, K and J2 within +-30 %")
+    print(f"1 worker : {one:7.2f} s, {rate_one:6.2f} samples/s")
+    print(f"2 workers: {two:7.2f} s, {rate_two:6.2f} samples/s")
+    print(f"ratio 2/1 workers: {rate_two / rate_one:.2f} (target >= 1.7)")
+    print(f"one sample in process, warm master: {single * 1e3:.1f} ms; per sample in the "
+          f"1-worker sweep: {per_sample * 1e3:.1f} ms")
+    print(f"per-sample overhead: {100 * (per_sample / single - 1):.1f} % (target <= 20 %)")
+
+
+if __name__ == "__main__":
+    main()
