@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-__all__ = ["UserError"]
+__all__ = ["MAX_STEPS", "UserError"]
+
+MAX_STEPS = 10_000_000
+"""The most communication steps one run of a command may have: its rows are held in memory
+(a longer run used to end in numpy's MemoryError, a traceback)."""
 
 
 class UserError(Exception):

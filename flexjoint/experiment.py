@@ -25,7 +25,7 @@ from plant_src.parameters import DEFAULTS
 
 from .atomic import write_atomically
 from .encoders import COUNTS_PER_REV, encoder_counts, moving_average, speeds_from_angles
-from .errors import UserError
+from .errors import MAX_STEPS, UserError
 from .fmi_host import ExtractedFmu
 
 __all__ = ["COLUMNS", "ExperimentSpec", "measure", "run_plant_fmu", "synthetic_record",
@@ -89,6 +89,9 @@ class ExperimentSpec:
         elif round(self.duration / self.step) < 100:
             found.append(f"--duration {self.duration} s at --step {self.step} s gives fewer "
                          "than 100 samples")
+        elif round(self.duration / self.step) > MAX_STEPS:
+            found.append(f"--duration {self.duration} s at --step {self.step} s gives more "
+                         f"than {MAX_STEPS} samples")
         if not self.levels:
             found.append("--levels: give at least one voltage")
         if self.switch_times is not None:

@@ -82,7 +82,7 @@ def read_record(path: str | Path) -> Record:
     """
     path = Path(path)
     try:
-        with path.open(newline="", encoding="utf-8") as stream:
+        with path.open(newline="", encoding="utf-8-sig") as stream:
             lines = list(csv.reader(stream))
     except FileNotFoundError:
         raise UserError(f"{path}: no such file") from None

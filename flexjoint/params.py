@@ -10,8 +10,9 @@ Example::
     Kp0 = 0.5
 
 The build, the scenarios, the identification's output and the tuner's output all use this
-one format.  The loader keeps every table; ``flexjoint build --params`` refuses a table that
-names no FMU (so a fit's report goes into comments).
+one format.  The loader keeps every table and refuses a value outside any table;
+``flexjoint build --params`` refuses a table that names no FMU (so a fit's report goes into
+comments).
 """
 
 from __future__ import annotations
@@ -43,9 +44,17 @@ def read_toml(path: str | Path, what: str) -> dict:
 
 
 def load_parameter_file(path: str | Path) -> ParameterSet:
-    """Read a parameter file; raise :class:`UserError` naming the file when it cannot be read."""
+    """Read a parameter file; raise :class:`UserError` naming the file when it cannot be read.
+
+    A value outside any table (``K = 0.002`` above the first ``[Model]``) is refused: it
+    would otherwise be ignored without a word.
+    """
     data = read_toml(path, "parameter")
-    return {name: table for name, table in data.items() if isinstance(table, dict)}
+    loose = [f"{path}: {key}: {value!r} is outside any table (write it under [MODEL], e.g. "
+             f"[FlexibleJointPlant])" for key, value in data.items() if not isinstance(value, dict)]
+    if loose:
+        raise UserError("; ".join(loose))
+    return data
 
 
 def check_parameter_table(

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import UserError
+from .errors import MAX_STEPS, UserError
 from .events import NoiseEvent, StepEvent
 from .master import ORDERINGS
 from .metrics import METRIC_NAMES
@@ -230,6 +230,9 @@ class _Reader(TableReader):
             if abs(count * step - (stop - start)) > 1e-9 * step:
                 self.problem("stop_time", f"stop_time - start_time = {stop - start!r} s is not "
                              f"a whole number of steps of {step!r} s")
+            elif count > MAX_STEPS:
+                self.problem("stop_time", f"{count} steps of {step!r} s; at most {MAX_STEPS} "
+                             "(a run is held in memory): shorten the run or lengthen the step")
 
     def check_metrics(self, output: str | None, setpoint: Setpoint | None,
                       runs: list[Run]) -> None:

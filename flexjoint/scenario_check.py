@@ -173,7 +173,8 @@ class _Checker:
         if kind != "Real":
             self.problem(ref.key, f"'{ref.name}' is {kind}; the master exchanges Real only")
         elif ref.causality and causality != ref.causality:
-            self.problem(ref.key, f"'{ref.name}' is an {causality}, not an {ref.causality}"
+            self.problem(ref.key, f"'{ref.name}' is {_article(causality)} {causality}, not "
+                         f"{_article(ref.causality)} {ref.causality}"
                          + (" (a connection reads input = \"output\")"
                             if ref.key.startswith("connections") else ""))
         elif ref.unit and unit and ref.unit != unit:
@@ -197,9 +198,11 @@ class _Checker:
             spec = known.get(info.model_name)
             if spec is None or spec.validate is None:
                 continue
+            parameters = {name for name, (causality, *_) in info.variables.items()
+                          if causality == "parameter"}
             given = {k.partition(".")[2]: v for k, v in run.parameters.items()
                      if k.partition(".")[0] == instance
-                     and k.partition(".")[2] in info.variables}  # the others: said already
+                     and k.partition(".")[2] in parameters}  # the others: said already
             merged = {**info.start_values(), **given}
             for problem in spec.validate(merged):
                 name = f"{instance}.{problem.split(' ', 1)[0]}"
@@ -210,3 +213,8 @@ class _Checker:
                 if ref.name == name and ref.run in (None, run.name)
                 and ".parameters." in f".{ref.key}"]
         return keys[-1] if keys else f"runs.{run.name}.parameters"
+
+
+def _article(word: str) -> str:
+    """``a`` or ``an`` before ``word`` (an input, an output, a parameter)."""
+    return "an" if word[:1] in ("a", "e", "i", "o", "u") else "a"

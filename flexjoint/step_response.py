@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
+from .errors import MAX_STEPS, UserError
 from .fmi_host import ExtractedFmu
 
 __all__ = ["format_table", "plant_step_response"]
@@ -28,6 +28,9 @@ def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float 
     if abs(steps * step_size - stop_time) > 1e-9 * stop_time:
         raise UserError(f"--stop-time {stop_time:g} is not a whole number of steps of "
                         f"--step-size {step_size:g}")
+    if steps > MAX_STEPS:
+        raise UserError(f"--stop-time {stop_time:g} / --step-size {step_size:g} is {steps} "
+                        f"steps; at most {MAX_STEPS}")
     rows = np.zeros(steps + 1, dtype=[("time", float)] + [(n, float) for n in OUTPUTS])
     with ExtractedFmu(fmu_path) as fmu:
         plant = fmu.instantiate("plant")

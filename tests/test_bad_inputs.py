@@ -1,0 +1,580 @@
+"""Every row of the README's "Bad input and what you get" table, fed for real.
+
+One parametrized case per row, under the row's id: a scenario, a parameter file, a CSV or
+command-line arguments through ``flexjoint.cli.main`` (exit status, the one-line message
+naming the file and key, nothing written), or an FMI call on a built FMU (the status and
+the logged reason).  ``test_the_readme_table_lists_exactly_these_cases`` holds the table and
+this file to the same ids.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from flexjoint.cli import main
+from flexjoint.fmi_host import ExtractedFmu, FmuInstance
+
+ROOT = Path(__file__).resolve().parents[1]
+README_SECTION = "## Bad input and what you get"
+DISCARD = 2  # fmi2Discard, as fmpy's FMICallException.status
+
+# --- scenarios: `flexjoint run FILE` -------------------------------------------------------
+
+SCENARIO = """\
+name = "bad"
+stop_time = 0.5
+step_size = 0.005
+
+[fmus]
+plant = "FlexibleJointPlant"
+
+[inputs]
+plant.e_a = 5.0
+
+[[events]]
+type = "step"
+input = "plant.tau_d2"
+time = 0.25
+value = -1.0e-3
+unit = "N.m"
+"""
+
+
+def with_parameter(line: str) -> tuple[str, str]:
+    """The edit that adds ``[parameters] line`` to :data:`SCENARIO`."""
+    return "[inputs]", f"[parameters]\n{line}\n\n[inputs]"
+
+
+# id -> (text replaced, its replacement (None: no file), what the message must hold)
+SCENARIO_CASES: dict[str, tuple[str, str | None, tuple[str, ...]]] = {
+    "scenario-unknown-key": ("stop_time = 0.5", "stop_time = 0.5\nstpo_time = 1.0",
+                             ("stpo_time: unknown key (known: name,",)),
+    "scenario-wrong-type": ("stop_time = 0.5", 'stop_time = "half a second"',
+                            ("stop_time: 'half a second' is not a number",)),
+    "scenario-unknown-fmu": ('plant = "FlexibleJointPlant"', 'plant = "NoSuchModel"',
+                             ("fmus.plant: unknown FMU 'NoSuchModel'",)),
+    "scenario-fmu-not-an-fmu": ('plant = "FlexibleJointPlant"', 'plant = "junk.fmu"',
+                                ("fmus.plant: cannot read the FMU", "junk.fmu")),
+    "scenario-unknown-instance": ("plant.e_a = 5.0", "motor.e_a = 5.0",
+                                  ("inputs.motor.e_a: no instance 'motor' in [fmus]",)),
+    "scenario-unknown-variable": ("plant.e_a = 5.0", "plant.e_x = 5.0",
+                                  (("inputs.plant.e_x: 'plant.e_x': FlexibleJointPlant has no "
+                                    "variable 'e_x'"),)),
+    "scenario-connection-two-outputs": (
+        "[inputs]", '[connections]\nplant.omega1 = "plant.omega2"\n\n[inputs]',
+        ("connections.plant.omega1: 'plant.omega1' is an output, not an input",)),
+    "scenario-step-size-not-positive": ("step_size = 0.005", "step_size = 0.0",
+                                        ("step_size: 0.0 must be > 0",)),
+    "scenario-stop-not-after-start": ("stop_time = 0.5", "start_time = 1.0\nstop_time = 0.5",
+                                      ("stop_time: 0.5 must be greater than start_time (1.0)",)),
+    "scenario-not-whole-steps": ("stop_time = 0.5", "stop_time = 0.5025",
+                                 ("stop_time:", "is not a whole number of steps of 0.005 s")),
+    "scenario-too-many-steps": ("stop_time = 0.5", "stop_time = 1.0e12",
+                                (("stop_time: 200000000000000 steps of 0.005 s; at most "
+                                  "10000000"),)),
+    "scenario-event-outside-run": ("time = 0.25", "time = 0.75",
+                                   ("events[1].time: 0.75 s is outside the run [0.0, 0.5) s",)),
+    "scenario-nan-value": ("value = -1.0e-3", "value = nan",
+                           ("events[1].value: nan is not finite",)),
+    "scenario-unknown-unit": ('unit = "N.m"', 'unit = "furlong"',
+                              ("events[1].unit: unknown unit 'furlong'",)),
+    "scenario-unit-of-another-quantity": ('unit = "N.m"', 'unit = "V"',
+                                          (("events[1].input: the unit given is in V, but "
+                                            "'plant.tau_d2' is in N.m"),)),
+    "scenario-missing-file": ("", None, ("no such scenario file",)),
+    "scenario-not-toml": ("[fmus]", "[fmus", ("not valid TOML",)),
+    "scenario-parameter-unknown": (*with_parameter("plant.Kx = 1.0"),
+                                   (("parameters.plant.Kx: 'plant.Kx': FlexibleJointPlant has "
+                                     "no variable 'Kx'"),)),
+    "scenario-parameter-not-a-number": (*with_parameter('plant.K = "stiff"'),
+                                        ("parameters.plant.K: 'stiff' is not a number",)),
+    "scenario-parameter-impossible": (*with_parameter("plant.J2 = -1.0"),
+                                      ("parameters.plant.J2: J2 = -1.0 must be > 0",)),
+    "scenario-parameter-nan": (*with_parameter("plant.K = nan"),
+                               ("parameters.plant.K: nan is not finite",)),
+    "scenario-parameter-not-a-parameter": (*with_parameter("plant.omega2 = 1.0"),
+                                           (("parameters.plant.omega2: 'plant.omega2' is an "
+                                             "output, not a parameter"),)),
+}
+
+
+def fails(argv: list[str], capsys, *needles: str, status: int = 2) -> str:
+    """``flexjoint ARGV`` exits with ``status``, its stderr holding every needle."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == status, err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+@pytest.mark.parametrize("case", list(SCENARIO_CASES))
+def test_bad_scenario(tmp_path, fmu_dir, capsys, case) -> None:
+    old, new, needles = SCENARIO_CASES[case]
+    path = tmp_path / "bad.toml"
+    if new is not None:
+        assert old in SCENARIO
+        path.write_text(SCENARIO.replace(old, new, 1))
+        (tmp_path / "junk.fmu").write_text("not a zip archive")
+    out = tmp_path / "results"
+    err = fails(["run", str(path), "-o", str(out), "--fmu-dir", str(fmu_dir)], capsys,
+                f"flexjoint run: error: {path}: ", *needles)
+    assert err.count("\n") == 1 and err.count(f"{path}: ") == 1  # one problem, said once
+    assert not out.exists()
+
+
+# --- parameter files: `flexjoint build --params FILE`, `flexjoint identify --params FILE` -
+
+# id -> (file text (None: no file), the command after its name, what the message must hold)
+PARAMETER_CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
+    "params-unknown-section": ("[Plant]\nK = 1.0\n", "build",
+                               ("[Plant]: no FMU of that name (known: FlexibleJointPlant,",)),
+    "params-unknown-key": ("[FlexibleJointPlant]\nKx = 1.0\n", "build",
+                           ("[FlexibleJointPlant].Kx: unknown parameter (known:",)),
+    "params-outside-any-table": ("K = 0.002\n\n[FlexibleJointPlant]\nf1 = 0.1\n", "build",
+                                 ("K: 0.002 is outside any table",)),
+    "params-not-a-number": ("[FlexibleJointPlant]\nK = 'stiff'\n", "build",
+                            ("[FlexibleJointPlant].K: 'stiff' is not a number",)),
+    "params-impossible": ("[FlexibleJointPlant]\nJ2 = -1.0\n", "build",
+                          (("[FlexibleJointPlant].J2: J2 = -1.0 must be > 0 (Moment of inertia "
+                            "of joint II)"),)),
+    "params-controller-impossible": ("[FuzzyPID]\nu_max = -1.0\n", "build",
+                                     ("[FuzzyPID].u_max: u_max = -1.0: must be finite and > 0",)),
+    "params-nan": ("[FlexibleJointPlant]\nK = nan\n", "build",
+                   ("[FlexibleJointPlant].K: nan is not finite",)),
+    "params-missing-file": (None, "build", ("no such parameter file",)),
+    "params-not-toml": ("[FlexibleJointPlant\nK = 1.0\n", "build", ("not valid TOML",)),
+    "params-identify-no-plant-table": ("[PID]\nKp0 = 1.0\n", "identify",
+                                       ("no [FlexibleJointPlant] table",)),
+}
+
+
+@pytest.mark.parametrize("case", list(PARAMETER_CASES))
+def test_bad_parameter_file(tmp_path, capsys, case) -> None:
+    text, command, needles = PARAMETER_CASES[case]
+    params = tmp_path / "params.toml"
+    if text is not None:
+        params.write_text(text)
+    out = tmp_path / "out"
+    if command == "build":
+        argv = ["build", "-o", str(out), "--params", str(params)]
+    else:
+        argv = ["identify", str(write_csv(tmp_path, good_columns())), "-o", str(out),
+                "--params", str(params)]
+    err = fails(argv, capsys, f"flexjoint {command}: error: {params}: ", *needles)
+    assert err.count("\n") == 1 and err.count(f"{params}: ") == 1
+    assert not out.exists()
+
+
+# --- identification records: `flexjoint identify DATA.csv` ----------------------------------
+
+N, H = 150, 0.005
+
+
+def good_columns() -> dict[str, np.ndarray]:
+    """A plausible record: the joints from rest under 22 V."""
+    t = np.arange(N) * H
+    speed = 47.0 * (1 - np.exp(-t / 0.01))
+    return {"time": t, "e_a": np.full(N, 22.0), "omega1": speed, "omega2": speed.copy()}
+
+
+def write_csv(tmp_path: Path, columns: dict[str, np.ndarray] | None,
+              edit: Callable[[list[str]], list[str]] | None = None) -> Path:
+    """The columns as CSV text (``edit`` may change the lines); None: no file."""
+    path = tmp_path / "data.csv"
+    if columns is None:
+        return path
+    names = list(columns)
+    lines = [",".join(names)] + [",".join(repr(float(columns[c][k])) for c in names)
+                                 for k in range(len(columns[names[0]]))]
+    path.write_text("".join(f"{line}\n" for line in (edit(lines) if edit else lines)))
+    return path
+
+
+def _set(name: str, row: int, value: float) -> Callable[[dict], dict]:
+    def change(columns: dict) -> dict:
+        columns[name][row] = value
+        return columns
+    return change
+
+
+def _line(number: int, old: str, new: str) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        lines[number - 1] = lines[number - 1].replace(old, new, 1)
+        return lines
+    return edit
+
+
+def _cut(number: int) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        lines[number - 1] = lines[number - 1].rsplit(",", 1)[0]
+        return lines
+    return edit
+
+
+def _drop(name: str) -> Callable[[dict], dict]:
+    return lambda columns: {k: v for k, v in columns.items() if k != name}
+
+
+# id -> (change to the good columns (None: no file), change to the lines, message needles)
+CSV_CASES: dict[str, tuple[Callable | None, Callable | None, tuple[str, ...]]] = {
+    "csv-missing-file": (None, None, ("no such file",)),
+    "csv-empty": (lambda c: c, lambda lines: [], (("empty file (expected a header line "
+                                                    "time,e_a,omega1,omega2)"),)),
+    "csv-missing-column": (_drop("omega2"), None, ("line 1: missing column(s) omega2",)),
+    "csv-not-a-number": (lambda c: c, _line(11, "22.0", "twenty"),
+                         ("line 11: column e_a: 'twenty' is not a number",)),
+    "csv-nan": (_set("omega1", 40, math.nan), None, (("line 42: column omega1: nan is not "
+                                                       "finite"),)),
+    "csv-missing-value": (lambda c: c, _cut(20),
+                          ("line 20: column omega2: missing value (3 fields)",)),
+    "csv-too-few-rows": (lambda c: {k: v[:99] for k, v in c.items()}, None,
+                         ("99 samples; the identification needs at least 100",)),
+    "csv-time-not-increasing": (_set("time", 60, 59 * H), None,
+                                ("line 62: column time: 0.295 does not increase",)),
+    "csv-time-uneven": (_set("time", 80, 80 * H + 0.002), None,
+                        ("line 82: column time: uneven sampling",)),
+    "csv-no-excitation": (lambda c: {**c, "e_a": np.zeros(N)}, None,
+                          ("column e_a: the voltage is zero throughout",)),
+    "csv-not-at-rest": (lambda c: {**c, "omega2": c["omega2"] + 20.0}, None,
+                        ("line 2: column omega2: 20.0 rad/s; the record must start at rest",)),
+}
+
+
+@pytest.mark.parametrize("case", list(CSV_CASES))
+def test_bad_identification_record(tmp_path, capsys, case) -> None:
+    change, edit, needles = CSV_CASES[case]
+    path = write_csv(tmp_path, None if change is None else change(good_columns()), edit)
+    out = tmp_path / "out.toml"
+    err = fails(["identify", str(path), "-o", str(out)], capsys,
+                f"flexjoint identify: error: {path}: ", *needles)
+    assert err.count("\n") == 1
+    assert not out.exists()
+
+
+# --- command-line arguments ---------------------------------------------------------------
+
+def _tune(*options: str) -> Callable[[Path, Path], list[str]]:
+    return lambda tmp, fmus: ["tune", str(ROOT / "scenarios" / "tune_nominal.toml"),
+                              "--controller", "PID", "-o", str(tmp / "out.toml"), *options]
+
+
+def _small_scenario(tmp: Path) -> Path:
+    path = tmp / "small.toml"
+    path.write_text(SCENARIO.replace("stop_time = 0.5", "stop_time = 0.05")
+                    .replace("time = 0.25", "time = 0.025"))
+    return path
+
+
+def _output_folder_is_a_file(tmp: Path, fmus: Path) -> list[str]:
+    (tmp / "out.toml").write_text("a file where the results folder should go")
+    return ["run", str(_small_scenario(tmp)), "-o", str(tmp / "out.toml"), "--fmu-dir",
+            str(fmus)]
+
+
+def _output_file_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
+    (tmp / "out.toml").mkdir()
+    return ["experiment", "--duration", "0.5", "-o", str(tmp / "out.toml"), "--fmu-dir",
+            str(fmus)]
+
+
+# id -> (argv from (tmp_path, fmu_dir), exit status, message needles)
+CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ...]]] = {
+    "cli-tune-population-1": (_tune("--population", "1"), 2,
+                              ("flexjoint tune: error: --population must be >= 5",)),
+    "cli-tune-seed-negative": (_tune("--seed", "-1"), 2, ("--seed >= 0",)),
+    "cli-tune-no-setpoint": (lambda tmp, fmus: [
+        "tune", str(ROOT / "scenarios" / "id_step_22V.toml"), "--controller", "PID",
+        "-o", str(tmp / "out.toml")], 2,
+        ("id_step_22V.toml: setpoint: tuning needs a [setpoint]",)),
+    "cli-not-an-integer": (_tune("--population", "many"), 2,
+                           (("flexjoint tune: error: argument --population: invalid int value: "
+                             "'many'"),)),
+    "cli-invalid-choice": (lambda tmp, fmus: ["build", "-o", str(tmp / "out.toml"),
+                                              "--only", "Plant"], 2,
+                           (("flexjoint build: error: argument --only: invalid choice: "
+                             "'Plant'"),)),
+    "cli-run-no-scenario": (lambda tmp, fmus: ["run", "-o", str(tmp / "out.toml")], 2,
+                            (("flexjoint run: error: name at least one scenario file, or give "
+                              "--all"),)),
+    "cli-identify-smooth-0": (lambda tmp, fmus: [
+        "identify", str(write_csv(tmp, good_columns())), "--smooth", "0",
+        "-o", str(tmp / "out.toml")], 2, ("--smooth: 0 must be >= 1",)),
+    "cli-experiment-too-short": (lambda tmp, fmus: [
+        "experiment", "--duration", "0.1", "-o", str(tmp / "out.toml")], 2,
+        ("--duration 0.1 s at --step 0.005 s gives fewer than 100 samples",)),
+    "cli-experiment-too-long": (lambda tmp, fmus: [
+        "experiment", "--duration", "1e12", "-o", str(tmp / "out.toml")], 2,
+        ("--duration 1000000000000.0 s at --step 0.005 s gives more than 10000000 samples",)),
+    "cli-step-response-step-size-0": (lambda tmp, fmus: [
+        "step-response", "--step-size", "0", "--fmu-dir", str(fmus)], 2,
+        ("--step-size and --stop-time must be > 0",)),
+    "cli-step-response-too-many-steps": (lambda tmp, fmus: [
+        "step-response", "--stop-time", "1e9", "--step-size", "1e-9", "--fmu-dir", str(fmus)],
+        2, ("is 1000000000000000000 steps; at most 10000000",)),
+    "cli-output-folder-is-a-file": (_output_folder_is_a_file, 2,
+                                    ("flexjoint run: error: ", "out.toml: File exists")),
+    "cli-output-file-is-a-folder": (_output_file_is_a_folder, 2,
+                                    ("flexjoint experiment: error: ",
+                                     "out.toml: Is a directory")),
+}
+
+
+def snapshot(path: Path) -> object:
+    """What is at ``path``: nothing, a file's text or a folder's entries."""
+    if not path.exists():
+        return None
+    return sorted(p.name for p in path.iterdir()) if path.is_dir() else path.read_text()
+
+
+@pytest.mark.parametrize("case", list(CLI_CASES))
+def test_bad_arguments(tmp_path, fmu_dir, capsys, case) -> None:
+    make_argv, status, needles = CLI_CASES[case]
+    argv = make_argv(tmp_path, fmu_dir)
+    out = tmp_path / "out.toml"
+    before = snapshot(out)
+    fails(argv, capsys, *needles, status=status)
+    assert snapshot(out) == before  # nothing written where the output would go
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging
+
+
+# --- FMU calls (fmpy, in this process) -----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def extracted(fmu_dir):
+    """The FMUs the FMU rows use, each extracted once for the module."""
+    fmus = {m: ExtractedFmu(fmu_dir / f"{m}.fmu")
+            for m in ("FlexibleJointPlant", "FuzzyPID", "FlexibleJointLoop")}
+    yield fmus
+    for fmu in fmus.values():
+        fmu.close()
+
+
+def _ok(i: FmuInstance, call: Callable[[], object]) -> object:
+    """Run FMI calls that must each return fmi2OK (seen through fmpy's call logger)."""
+    seen: list[str] = []
+    i.slave.fmiCallLogger = seen.append
+    try:
+        result = call()
+    finally:
+        i.slave.fmiCallLogger = None
+    assert seen and all(m.endswith(" -> OK") for m in seen), seen
+    return result
+
+
+def _discard(call: Callable[[], object]) -> None:
+    """Run an FMI call that must return fmi2Discard."""
+    with pytest.raises(FMICallException) as refused:
+        call()
+    assert refused.value.status == DISCARD
+
+
+def fmu_impossible_parameter(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    s = i.slave
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    i.set({"J2": -1.0})
+    _ok(i, s.exitInitializationMode)
+    assert_logged(i, "impossible parameters: J2 = -1.0 must be > 0")
+    _discard(lambda: s.doStep(0.0, 0.005))
+    assert_logged(i, "doStep refused: impossible parameters: J2 = -1.0 must be > 0")
+
+
+def fmu_non_finite_input(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    for value in (math.nan, math.inf, -math.inf):
+        i.set({"e_a": value})
+        _discard(lambda: i.slave.doStep(0.0, 0.005))
+        assert_logged(i, f"doStep refused: non-finite input e_a = {value!r}")
+    assert i.get(["omega1", "i_d"]) == [0.0, 0.0]  # the state is unchanged
+    i.set({"e_a": 22.0})
+    i.do_step(0.005)  # and a good input is accepted again
+    assert i.get(["i_d"])[0] > 0.0
+
+
+def fmu_unknown_value_reference(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    _ok(i, lambda: i.slave.setReal([9999], [1.0]))
+    assert_logged(i, "setReal: unknown value reference 9999")
+    assert math.isnan(_ok(i, lambda: i.slave.getReal([9999]))[0])
+    assert_logged(i, "getReal: unknown value reference 9999")
+
+
+def fmu_set_an_output(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    _ok(i, lambda: i.set({"omega1": 1.0}))
+    assert_logged(i, "setReal: 'omega1' is an output and cannot be set")
+    assert i.get(["omega1"]) == [0.0]
+
+
+def fmu_fixed_parameter_after_init(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    before = i.get(["K"])
+    _ok(i, lambda: i.set({"K": 1.0}))
+    assert_logged(i, "setReal: fixed parameter 'K' cannot change after initialization")
+    assert i.get(["K"]) == before
+
+
+def fmu_tunable_impossible(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.do_step(0.005)
+    _ok(i, lambda: i.set({"u_max": -1.0}))
+    assert_logged(i, "setReal: u_max = -1.0 refused, it stays 24.0")
+    assert i.get(["u_max"]) == [24.0]
+    i.do_step(0.005)  # the instance goes on
+
+
+def fmu_step_before_initialization(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    _discard(lambda: i.slave.doStep(0.0, 0.005))
+    assert_logged(i, "doStep refused: doStep called in state 'instantiated' (initialize the "
+                  "FMU first)")
+
+
+def fmu_step_after_terminate(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.do_step(0.005)
+    _ok(i, i.slave.terminate)
+    _discard(lambda: i.slave.doStep(0.005, 0.005))
+    assert_logged(i, "doStep called in state 'terminated'")
+
+
+def fmu_step_size_not_positive(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    for h in (0.0, -0.005, math.nan, math.inf):
+        _discard(lambda h=h: i.slave.doStep(0.0, h))
+        assert_logged(i, f"doStep refused: step size {h!r} must be finite and > 0")
+
+
+def fmu_time_mismatch(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    _discard(lambda: i.slave.doStep(1.0, 0.005))
+    assert_logged(i, "doStep refused: current time 1.0 does not match the FMU's time 0.0")
+
+
+def fmu_non_real_get(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    s = i.slave
+    for name, call, nothing in (("getInteger", s.getInteger, 0), ("getBoolean", s.getBoolean,
+                                0), ("getString", s.getString, b"")):
+        assert list(_ok(i, lambda call=call: call([0]))) == [nothing], name
+        assert_logged(i, f"{name}: no variable of this type, value references [0] ignored")
+
+
+def fmu_non_real_set(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    s = i.slave
+    for name, call, value in (("setInteger", s.setInteger, 1), ("setBoolean", s.setBoolean,
+                              True), ("setString", s.setString, "x")):
+        _ok(i, lambda call=call, value=value: call([0], [value]))
+        assert_logged(i, f"{name}: no variable of this type, value references [0] ignored")
+
+
+def fmu_lifecycle_out_of_order(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.do_step(0.005)
+    _ok(i, i.slave.enterInitializationMode)
+    assert_logged(i, "enterInitializationMode called in state 'stepping' (allowed in: "
+                  "instantiated); the call is ignored")
+    i.do_step(0.005)  # still stepping at the FMU's time: not restarted
+    _ok(i, i.slave.exitInitializationMode)
+    assert_logged(i, "exitInitializationMode called in state 'stepping'")
+
+
+def fmu_start_time_not_finite(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    _ok(i, lambda: i.slave.setupExperiment(startTime=math.nan))
+    assert_logged(i, "setupExperiment: start time nan is not finite; the FMU starts at 0")
+    i.slave.enterInitializationMode()
+    i.slave.exitInitializationMode()
+    i.do_step(0.005)  # from 0
+
+
+def fmu_loop_step_not_a_multiple(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    _discard(lambda: i.slave.doStep(0.0, 0.0037))
+    assert_logged(i, "doStep refused: communication step 0.0037 s is not a whole multiple of "
+                  "control_period = 0.005 s")
+    i.do_step(0.005)
+
+
+def fmu_loop_step_too_long(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    _discard(lambda: i.slave.doStep(0.0, 1e300))
+    assert_logged(i, "more than 1000000 control periods of 0.005 s; split it into shorter steps")
+    i.do_step(0.005)
+
+
+def assert_logged(i: FmuInstance, text: str) -> None:
+    """The instance logged ``text`` with status Error, naming model and instance; clear the log."""
+    model = i.fmu.model_description.modelName
+    errors = [e.message for e in i.log if e.status == 3]
+    assert any(text in m and m.startswith(f"{model} '{i.name}': ") for m in errors), i.log
+    i.log.clear()
+
+
+# id -> (model, the calls and their checks)
+FMU_CASES: dict[str, tuple[str, Callable[[FmuInstance, ExtractedFmu], None]]] = {
+    "fmu-impossible-parameter": ("FlexibleJointPlant", fmu_impossible_parameter),
+    "fmu-non-finite-input": ("FlexibleJointPlant", fmu_non_finite_input),
+    "fmu-unknown-value-reference": ("FlexibleJointPlant", fmu_unknown_value_reference),
+    "fmu-set-an-output": ("FlexibleJointPlant", fmu_set_an_output),
+    "fmu-fixed-parameter-after-init": ("FlexibleJointPlant", fmu_fixed_parameter_after_init),
+    "fmu-tunable-parameter-impossible": ("FuzzyPID", fmu_tunable_impossible),
+    "fmu-step-before-initialization": ("FlexibleJointPlant", fmu_step_before_initialization),
+    "fmu-step-after-terminate": ("FlexibleJointPlant", fmu_step_after_terminate),
+    "fmu-step-size-not-positive": ("FlexibleJointPlant", fmu_step_size_not_positive),
+    "fmu-time-mismatch": ("FlexibleJointPlant", fmu_time_mismatch),
+    "fmu-non-real-get": ("FlexibleJointPlant", fmu_non_real_get),
+    "fmu-non-real-set": ("FlexibleJointPlant", fmu_non_real_set),
+    "fmu-lifecycle-out-of-order": ("FlexibleJointPlant", fmu_lifecycle_out_of_order),
+    "fmu-start-time-not-finite": ("FlexibleJointPlant", fmu_start_time_not_finite),
+    "fmu-loop-step-not-a-multiple": ("FlexibleJointLoop", fmu_loop_step_not_a_multiple),
+    "fmu-loop-step-too-long": ("FlexibleJointLoop", fmu_loop_step_too_long),
+}
+
+
+@pytest.mark.parametrize("case", list(FMU_CASES))
+def test_bad_fmu_call(extracted, case) -> None:
+    model, calls = FMU_CASES[case]
+    fmu = extracted[model]
+    instance = fmu.instantiate(case)
+    try:
+        calls(instance, fmu)
+    finally:
+        instance.slave.terminate()
+        instance.slave.freeInstance()
+
+
+# --- the README table and this file ---------------------------------------------------------
+
+ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, CLI_CASES, FMU_CASES)
+
+
+def readme_ids() -> list[str]:
+    """The ids (first column) of the table under :data:`README_SECTION`."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert README_SECTION + "\n" in text, f"no section {README_SECTION!r} in README.md"
+    section = text.split(README_SECTION + "\n", 1)[1]
+    section = re.split(r"^#{1,6} ", section, maxsplit=1, flags=re.MULTILINE)[0]
+    rows = [line for line in section.splitlines() if line.startswith("|")]
+    assert rows[0].replace(" ", "").startswith("|id|input|commandorcall|whatyouget|"), rows[0]
+    return [row.split("|")[1].strip().strip("`") for row in rows[2:]]
+
+
+def test_the_readme_table_lists_exactly_these_cases() -> None:
+    ids = readme_ids()
+    assert len(ids) == len(set(ids)), "an id appears twice in the README table"
+    here = [case for cases in ALL_CASES for case in cases]
+    assert len(here) == len(set(here)), "an id is used twice in this file"
+    assert set(ids) - set(here) == set(), "rows without a test"
+    assert set(here) - set(ids) == set(), "tests without a row"
