@@ -143,7 +143,11 @@ def _worker_main(conn: Connection, plan: SweepPlan) -> None:
             return
         if index is None:
             return
-        conn.send(evaluate_sample(plan, index))
+        result = evaluate_sample(plan, index)
+        try:
+            conn.send(result)
+        except OSError:  # the parent has gone (Ctrl-C): nobody wants the result
+            return
 
 
 def _stop(worker: tuple) -> None:

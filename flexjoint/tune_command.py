@@ -11,6 +11,7 @@ sampled plants (:func:`robust_plants`) for the worst case or a percentile of the
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -20,10 +21,10 @@ from plant_src.parameters import validate as validate_plant
 from .atomic import write_text_atomically
 from .errors import UserError
 from .events import input_schedule
-from .params import format_toml
+from .params import format_toml, load_parameter_file
 from .progress import Progress
 from .scenario import Run, Scenario, load_scenario
-from .tuning import BOUNDS, TuningCase, case_cost, tune
+from .tuning import BOUNDS, NOISE_WEIGHT, TuningCase, case_cost, tune
 
 __all__ = ["DEFAULT_VARY", "add_parser", "robust_plants", "tuning_cases"]
 
@@ -46,6 +47,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="members of the population (default 50, the same for both)")
     parser.add_argument("--generations", type=int, default=40, help="default 40")
     parser.add_argument("--seed", type=int, default=1, help="default 1")
+    parser.add_argument("--noise-weight", type=float, default=NOISE_WEIGHT,
+                        help=f"weight of the RMS deviation %% under noise (default "
+                             f"{NOISE_WEIGHT:g})")
+    parser.add_argument("--start-from", type=Path, default=None, metavar="FILE.toml",
+                        help="a parameter file ([PID] or [FuzzyPID]) put into the initial "
+                             "population; a PID's values start the fuzzy PID from the "
+                             "equivalent fuzzy PID (scales 0), so it ends no worse on the cost")
     robust = parser.add_argument_group(
         "robust tuning", "optimise the worst case (or a percentile) of the cost over a fixed "
         "set of plants sampled within ranges (Latin hypercube, the same --seed)")
@@ -66,8 +74,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    if args.population < 5 or args.generations < 1 or args.seed < 0:
-        raise UserError("--population must be >= 5, --generations >= 1 and --seed >= 0")
+    if args.population < 5 or args.generations < 1 or args.seed < 0 or not (
+            math.isfinite(args.noise_weight) and args.noise_weight >= 0):
+        raise UserError("--population must be >= 5, --generations >= 1, --seed >= 0 and "
+                        "--noise-weight a finite number >= 0")
     cases = [case for path in args.scenarios
              for case in tuning_cases(load_scenario(path), args.controller)]
     if not cases:
@@ -79,7 +89,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                       maxiter=args.generations, seed=args.seed,
                       progress=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"),
                       plants=plants, percentile=args.percentile,
-                      workers=args.workers or os.cpu_count() or 1)
+                      workers=args.workers or os.cpu_count() or 1,
+                      noise_weight=args.noise_weight, start_points=_start_points(args))
     output = args.output or Path(f"tuned_{args.controller}.toml")
     header = (f"flexjoint tune --controller {args.controller} --population {args.population} "
               f"--generations {args.generations} --seed {args.seed}\n"
@@ -90,13 +101,34 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         header += (f"\nrobust: --vary {' '.join(args.vary or DEFAULT_VARY)} --plants "
                    f"{args.plants} --percentile {args.percentile:g} (cost over the plants)")
     write_text_atomically(output, format_toml({args.controller: result.params}, header))
+    if args.noise_weight != NOISE_WEIGHT or args.start_from:
+        header += f"\n--noise-weight {args.noise_weight:g} --start-from {args.start_from}"
     for case_number, case in enumerate(cases, start=1):
-        print(f"case {case_number}: cost {case_cost(args.controller, result.params, case):.4f}")
+        cost = case_cost(args.controller, result.params, case, args.noise_weight)
+        print(f"case {case_number}: cost {cost:.4f}")
     if plants is not None:
         print(f"robust cost (percentile {args.percentile:g} over {len(plants)} plants): "
               f"{result.cost:.4f}")
     print(f"{output}: {', '.join(f'{k} = {v:.6g}' for k, v in result.params.items())}")
     return 0
+
+
+def _start_points(args: argparse.Namespace) -> list[dict[str, float]]:
+    """The ``--start-from`` file's [PID] or [FuzzyPID] values that the search knows."""
+    if args.start_from is None:
+        return []
+    data = load_parameter_file(args.start_from)
+    tables = [data[m] for m in ("FuzzyPID", "PID") if m in data]
+    if not tables:
+        raise UserError(f"{args.start_from}: no [PID] or [FuzzyPID] table to start from")
+    point = {}
+    for name, value in tables[0].items():
+        if name in BOUNDS[args.controller]:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
+                raise UserError(f"{args.start_from}: {name}: {value!r} is not a finite number")
+            point[name] = float(value)
+    return [point]
 
 
 def robust_plants(args: argparse.Namespace, cases: list[TuningCase]) -> list[dict[str, float]]:

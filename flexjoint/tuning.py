@@ -35,7 +35,7 @@ from .closed_loop import ClosedLoop
 from .events import first_step_at
 from .metrics import response_metrics
 
-__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "TuningCase", "TuningResult", "case_cost",
+__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "TuningCase", "TuningResult", "case_cost",
            "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
@@ -51,6 +51,9 @@ BOUNDS["FuzzyPID"] = {**BOUNDS["PID"], "q_e": (0.0, 1.0), "q_de": (0.0, 0.05),
 
 NOISE_WEIGHT = 1.0
 """Weight of the RMS deviation (%) under measurement noise in the cost."""
+
+PID_EQUIVALENT = {"s_Kp": 0.0, "s_Ki": 0.0, "s_Kd": 0.0}
+"""With these scales the fuzzy PID's gains stay at Kp0, Ki0, Kd0: it is the PID."""
 
 FIXED = {"u_max": 24.0}
 """Parameters the tuner does not search."""
@@ -84,7 +87,8 @@ class TuningResult:
     evaluations: int
 
 
-def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) -> float:
+def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
+              noise_weight: float = NOISE_WEIGHT) -> float:
     """The documented cost of one case for one parameter set (lower is better)."""
     loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
                       case.plant_params)
@@ -102,7 +106,7 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase) ->
     if load_step is not None:
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
     if case.noise_start is not None:
-        cost += NOISE_WEIGHT * m["rms_deviation_pct"]
+        cost += noise_weight * m["rms_deviation_pct"]
     return cost
 
 
@@ -110,7 +114,8 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
          maxiter: int = 40, seed: int = 1,
          progress: Callable[[int, float], None] | None = None,
          plants: Sequence[Mapping[str, float]] | None = None, percentile: float = 100.0,
-         workers: int = 1) -> TuningResult:
+         workers: int = 1, noise_weight: float = NOISE_WEIGHT,
+         start_points: Sequence[Mapping[str, float]] = ()) -> TuningResult:
     """Search the controller's parameters in :data:`BOUNDS` by differential evolution.
 
     Parameters
@@ -132,6 +137,13 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
         See ``plants``.
     workers : int
         Processes evaluating candidates in parallel (robust tuning only).
+    noise_weight : float
+        Weight of the RMS deviation under noise (default :data:`NOISE_WEIGHT`).
+    start_points : sequence of mappings
+        Parameter sets put into the initial population in place of its first members (a
+        PID's parameters given to the fuzzy PID start it from the equivalent fuzzy PID, see
+        :data:`PID_EQUIVALENT`); differential evolution keeps the best member, so the result
+        costs no more than any of them.
 
     Returns
     -------
@@ -140,7 +152,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     names = list(BOUNDS[controller])
     objective = _Objective(controller, tuple(names), tuple(cases),
                            None if plants is None else tuple(dict(p) for p in plants),
-                           percentile)
+                           percentile, noise_weight)
     generation = [0]
 
     def callback(intermediate_result) -> None:
@@ -151,6 +163,10 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     bounds = np.array([BOUNDS[controller][n] for n in names])
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(population)
     initial = bounds[:, 0] + unit * (bounds[:, 1] - bounds[:, 0])
+    for row, point in enumerate(start_points[:population]):
+        given = {**(PID_EQUIVALENT if controller == "FuzzyPID" else {}), **point}
+        initial[row] = [np.clip(given.get(n, initial[row][k]), *bounds[k])
+                        for k, n in enumerate(names)]
     robust = {} if plants is None else {"updating": "deferred", "workers": max(1, workers)}
     result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
                                     seed=seed, tol=1e-10, polish=False, callback=callback,
@@ -168,23 +184,27 @@ class _Objective:
     cases: tuple[TuningCase, ...]
     plants: tuple[dict[str, float], ...] | None
     percentile: float
+    noise_weight: float
 
     def __call__(self, vector: np.ndarray) -> float:
         params = dict(zip(self.names, vector.tolist()))
         if self.plants is None:
-            return sum(case_cost(self.controller, params, case) for case in self.cases)
-        return robust_cost(self.controller, params, self.cases, self.plants, self.percentile)
+            return sum(case_cost(self.controller, params, case, self.noise_weight)
+                       for case in self.cases)
+        return robust_cost(self.controller, params, self.cases, self.plants, self.percentile,
+                           self.noise_weight)
 
 
 def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[TuningCase],
-                plants: Sequence[Mapping[str, float]], percentile: float = 100.0) -> float:
+                plants: Sequence[Mapping[str, float]], percentile: float = 100.0,
+                noise_weight: float = NOISE_WEIGHT) -> float:
     """The ``percentile`` (100: the worst) over ``plants`` of the summed cost of ``cases``.
 
     Each plant's parameters go over each case's own plant parameters.  A plant whose
     response is not finite makes the cost infinite, whatever the percentile.
     """
     costs = [sum(case_cost(controller, params, dataclasses.replace(
-        case, plant_params={**case.plant_params, **plant})) for case in cases)
+        case, plant_params={**case.plant_params, **plant}), noise_weight) for case in cases)
         for plant in plants]
     if any(math.isinf(c) for c in costs):
         return math.inf

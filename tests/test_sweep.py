@@ -229,3 +229,47 @@ def test_bad_sweep_arguments_exit_2_and_write_nothing(arguments: list[str], word
     error = capsys.readouterr().err
     assert words in error and "Traceback" not in error
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_sweep_cleanly_and_writes_nothing(fmu_dir: Path,
+                                                          tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    import time
+    import uuid
+
+    path = short_scenario(tmp_path)
+    out = tmp_path / "out"
+    mark = f"FLEXJOINT_TEST_MARK={uuid.uuid4().hex}"  # inherited by every worker process
+    process = subprocess.Popen(
+        [sys.executable, "-m", "flexjoint.cli", "sweep", str(path), "--vary",
+         "plant.K=0.7:1.3", "--samples", "40", "--workers", "2", "-o", str(out),
+         "--fmu-dir", str(fmu_dir)], stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        env={**os.environ, mark.split("=")[0]: mark.split("=")[1]})
+    for line in process.stderr:
+        if line.startswith("sweep: 2/40"):
+            break
+    assert _marked_processes(mark), "the workers do not carry the mark"
+    process.send_signal(signal.SIGINT)
+    _, rest = process.communicate(timeout=60)
+    assert process.returncode == 130, rest
+    assert "interrupted" in rest and "Traceback" not in rest
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
+    deadline = time.monotonic() + 10
+    while _marked_processes(mark) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _marked_processes(mark) == []
+
+
+def _marked_processes(mark: str) -> list[int]:
+    """PIDs of the processes whose environment holds ``mark``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and mark.encode() in (entry / "environ").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
