@@ -13,7 +13,15 @@ from flexjoint.cli import main
 from flexjoint.closed_loop import ClosedLoop
 from flexjoint.fmi_host import ExtractedFmu
 from flexjoint.params import load_parameter_file
-from flexjoint.tuning import BOUNDS, TuningCase, case_cost, robust_cost, simulate_loop, tune
+from flexjoint.tuning import (
+    BOUNDS,
+    PID_EQUIVALENT,
+    TuningCase,
+    case_cost,
+    robust_cost,
+    simulate_loop,
+    tune,
+)
 
 REF = math.radians(2000.0)
 H = 0.005
@@ -134,3 +142,13 @@ def test_robust_tuning_does_not_depend_on_the_number_of_workers():
     assert one.evaluations == 10
     assert one.cost == pytest.approx(robust_cost("PID", one.params, [case], PLANTS[:2]))
     assert all(lo <= one.params[n] <= hi for n, (lo, hi) in BOUNDS["PID"].items())
+
+
+def test_fuzzy_pid_started_from_a_pid_ends_no_worse_than_it():
+    case = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),))
+    pid = {n: PID_DEFAULTS[n] for n in BOUNDS["PID"]}
+    pid_cost = case_cost("PID", pid, case)
+    equivalent = {**pid, **PID_EQUIVALENT, "q_e": 0.3, "q_de": 0.01}
+    assert case_cost("FuzzyPID", equivalent, case) == pid_cost  # scales 0: the PID itself
+    result = tune("FuzzyPID", [case], population=5, maxiter=1, seed=4, start_points=[pid])
+    assert result.cost <= pid_cost
