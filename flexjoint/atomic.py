@@ -13,7 +13,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-__all__ = ["write_atomically", "write_folder_atomically", "write_text_atomically"]
+__all__ = ["remove_stale_staging", "write_atomically", "write_folder_atomically",
+           "write_text_atomically"]
 
 T = TypeVar("T")
 
@@ -55,7 +56,8 @@ def write_folder_atomically(folder: str | Path, write: Callable[[Path], T]) -> T
     A new folder appears by one rename; an existing one is moved aside and replaced, so no
     old file survives in it.  A failed or interrupted write removes the staging folder, so a
     reader sees the complete previous folder, the complete new one, or (with no previous
-    one) nothing.  A staging folder left by a killed process has a dot-prefixed name.
+    one) nothing.  A staging folder left by a killed process has a dot-prefixed name
+    holding its PID; the next write of the folder removes it (:func:`remove_stale_staging`).
 
     Parameters
     ----------
@@ -71,7 +73,9 @@ def write_folder_atomically(folder: str | Path, write: Callable[[Path], T]) -> T
     """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    remove_stale_staging(folder)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-{os.getpid()}-",
+                                    dir=folder.parent))
     try:
         staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; the results are not
         result = write(staging)
@@ -82,12 +86,44 @@ def write_folder_atomically(folder: str | Path, write: Callable[[Path], T]) -> T
     return result
 
 
+def remove_stale_staging(folder: str | Path) -> list[Path]:
+    """Remove the staging folders of ``folder`` left by processes that no longer run.
+
+    Those of a live process (another write of the same folder going on) are kept.
+
+    Returns
+    -------
+    list of Path
+        The folders removed.
+    """
+    folder = Path(folder)
+    removed = []
+    for kind in ("partial", "old"):
+        for path in folder.parent.glob(f".{folder.name}.{kind}-*-*"):
+            pid = path.name[len(f".{folder.name}.{kind}-"):].split("-", 1)[0]
+            if path.is_dir() and pid.isdigit() and not _running(int(pid)):
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _swap_in(staging: Path, folder: Path) -> None:
     """Put the complete new folder in place of the old one."""
     if not folder.exists():
         os.replace(staging, folder)
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
+    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-{os.getpid()}-",
+                                dir=folder.parent))
     os.replace(folder, old / folder.name)
     os.replace(staging, folder)
     shutil.rmtree(old, ignore_errors=True)

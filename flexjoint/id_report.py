@@ -17,7 +17,7 @@ import numpy as np
 
 from plant_src.parameters import DEFAULTS
 
-from .atomic import write_text_atomically
+from .atomic import write_atomically, write_text_atomically
 from .id_model import PRIORS, UNITS, UNKNOWN
 from .identification import EARLY, KNOWN_ERROR, Identification
 from .params import format_toml
@@ -251,5 +251,6 @@ def plot_fit(folder: Path, ident: Identification) -> list[Path]:
         bottom.set_xlabel("time [s]")
         bottom.set_title("(b) tracking error")
         paths.append(folder / f"{name}.png")
-        fig.savefig(paths[-1], dpi=110)
+        write_atomically(paths[-1], lambda partial, fig=fig: fig.savefig(
+            partial, format="png", dpi=110))
     return paths

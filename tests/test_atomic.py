@@ -27,3 +27,23 @@ def test_a_write_creates_the_folder_and_replaces_the_file(tmp_path):
     write_text_atomically(target, "b")
     assert target.read_text() == "b"
     assert sorted(p.name for p in target.parent.iterdir()) == ["params.toml"]
+
+
+def test_staging_folders_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):
+    import os
+    import subprocess
+
+    from flexjoint.atomic import write_folder_atomically
+
+    dead_pid = subprocess.Popen(["true"])
+    dead_pid.wait()
+    stale = tmp_path / f".out.partial-{dead_pid.pid}-abc"
+    stale_old = tmp_path / f".out.old-{dead_pid.pid}-def"
+    live = tmp_path / f".out.partial-{os.getpid()}-ghi"
+    other = tmp_path / f".other.partial-{dead_pid.pid}-jkl"
+    for folder in (stale, stale_old, live, other):
+        folder.mkdir()
+    write_folder_atomically(tmp_path / "out", lambda staging: (staging / "a.txt").write_text("a"))
+    assert (tmp_path / "out" / "a.txt").read_text() == "a"
+    assert not stale.exists() and not stale_old.exists()
+    assert live.exists() and other.exists()
