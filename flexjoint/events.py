@@ -59,6 +59,16 @@ class NoiseEvent:
     seed: int
 
 
+def whole_steps(start_time: float, stop_time: float, step_size: float) -> int | None:
+    """The number of steps of ``step_size`` from start to stop, None if not a whole number.
+
+    Whole means within a billionth of a step (``0.3 / 0.1`` counts as 3).
+    """
+    count = round((stop_time - start_time) / step_size)
+    return count if abs(count * step_size - (stop_time - start_time)) <= 1e-9 * step_size \
+        else None
+
+
 def first_step_at(time: float, start_time: float, step_size: float) -> int:
     """Index of the first communication point at or after ``time``.
 

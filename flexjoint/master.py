@@ -31,7 +31,7 @@ from typing import Self
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from .events import NoiseEvent, StepEvent
+from .events import NoiseEvent, StepEvent, whole_steps
 from .fmi_host import ExtractedFmu, FmuInstance
 from .stepping import OK_STATUS, SimulationError, StepPlan, refusal, split_name
 
@@ -174,7 +174,7 @@ def _check_times(experiment: Experiment) -> None:
         raise ValueError(f"ordering '{e.ordering}' is not one of {', '.join(ORDERINGS)}")
     if not (e.step_size > 0 and e.stop_time > e.start_time):
         raise ValueError("the experiment needs step_size > 0 and stop_time > start_time")
-    if abs(e.step_count() * e.step_size - (e.stop_time - e.start_time)) > 1e-9 * e.step_size:
+    if whole_steps(e.start_time, e.stop_time, e.step_size) is None:
         raise ValueError("stop_time - start_time is not a whole number of steps")
 
 

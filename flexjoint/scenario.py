@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import MAX_STEPS, UserError
-from .events import NoiseEvent, StepEvent
+from .events import NoiseEvent, StepEvent, whole_steps
 from .master import ORDERINGS
 from .metrics import METRIC_NAMES
 from .params import read_toml
@@ -226,8 +226,8 @@ class _Reader(TableReader):
         if stop <= start:
             self.problem("stop_time", f"{stop!r} must be greater than start_time ({start!r})")
         elif step is not None and step > 0:
-            count = round((stop - start) / step)
-            if abs(count * step - (stop - start)) > 1e-9 * step:
+            count = whole_steps(start, stop, step)
+            if count is None:
                 self.problem("stop_time", f"stop_time - start_time = {stop - start!r} s is not "
                              f"a whole number of steps of {step!r} s")
             elif count > MAX_STEPS:

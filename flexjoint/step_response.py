@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MAX_STEPS, UserError
+from .events import whole_steps
 from .fmi_host import ExtractedFmu
 
 __all__ = ["format_table", "plant_step_response"]
@@ -24,8 +25,8 @@ def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float 
             raise UserError(f"--{name}: {value!r} is not finite")
     if step_size <= 0 or stop_time <= 0:
         raise UserError("--step-size and --stop-time must be > 0")
-    steps = round(stop_time / step_size)
-    if abs(steps * step_size - stop_time) > 1e-9 * stop_time:
+    steps = whole_steps(0.0, stop_time, step_size)
+    if steps is None:
         raise UserError(f"--stop-time {stop_time:g} is not a whole number of steps of "
                         f"--step-size {step_size:g}")
     if steps > MAX_STEPS:
