@@ -270,6 +270,12 @@ def _tune(*options: str) -> Callable[[Path, Path], list[str]]:
                               "--controller", "PID", "-o", str(tmp / "out.toml"), *options]
 
 
+def _sweep(*options: str, scenario: str = "fig8_step.toml") -> Callable[[Path, Path], list[str]]:
+    return lambda tmp, fmus: ["sweep", str(ROOT / "scenarios" / scenario), "--samples", "2",
+                              "--in-process", "-o", str(tmp / "out.toml"), "--fmu-dir",
+                              str(fmus), *options]
+
+
 def _small_scenario(tmp: Path) -> Path:
     path = tmp / "small.toml"
     path.write_text(SCENARIO.replace("stop_time = 0.5", "stop_time = 0.05")
@@ -323,6 +329,18 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
     "cli-step-response-too-many-steps": (lambda tmp, fmus: [
         "step-response", "--stop-time", "1e9", "--step-size", "1e-9", "--fmu-dir", str(fmus)],
         2, ("is 1000000000000000000 steps; at most 10000000",)),
+    "cli-sweep-range-reversed": (_sweep("--vary", "plant.K=1.3:0.7"), 2,
+                                 ("--vary plant.K=1.3:0.7: LOW must not exceed HIGH",)),
+    "cli-sweep-unknown-parameter": (_sweep("--vary", "plant.Kx=0.7:1.3"), 2,
+                                    ("--vary plant.Kx: no run of", "has the parameter 'Kx'")),
+    "cli-sweep-no-metrics": (_sweep("--vary", "plant.K=0.7:1.3", scenario="id_step_22V.toml"),
+                             2, (("id_step_22V.toml: metrics: a sweep needs [setpoint] and "
+                                 "[metrics] output"),)),
+    "cli-sweep-unknown-metric": (_sweep("--vary", "plant.K=0.7:1.3", "--spec", "speed<=1"), 2,
+                                 ("--spec speed<=1: unknown metric 'speed'",)),
+    "cli-tune-robust-not-a-plant-parameter": (
+        _tune("--robust", "--vary", "controller.Kp0=0.5:2"), 2,
+        ("--vary controller.Kp0=0.5:2: tuning varies plant parameters",)),
     "cli-output-folder-is-a-file": (_output_folder_is_a_file, 2,
                                     ("flexjoint run: error: ", "out.toml: File exists")),
     "cli-output-file-is-a-folder": (_output_file_is_a_folder, 2,

@@ -154,8 +154,10 @@ def _csv_shape(data: bytes) -> tuple[tuple[str, ...], int]:
     header, body = tuple(rows[0]), rows[1:]
     assert header and body, "CSV without header or rows"
     for number, row in enumerate(body, start=2):
-        values = [float(cell) for cell in row]
-        assert len(values) == len(header), f"line {number}: {len(row)} fields, not {len(header)}"
+        assert len(row) == len(header), f"line {number}: {len(row)} fields, not {len(header)}"
+        for column, cell in zip(header, row):
+            if column != "error" and cell != "":  # empty: a time that does not exist
+                float(cell)
     return header, len(body)
 
 
