@@ -294,8 +294,13 @@ def test_a_killed_command_leaves_the_previous_output_or_nothing(command, fmu_dir
     outcomes: Counter[str] = Counter()
 
     for kill in range(KILLS):
-        delay = rng.uniform(kill, kill + 1) * 1.1 * duration / KILLS
-        killed = _run_and_kill(arguments, delay)
+        for _attempt in range(3):  # a run that ends before its kill: a shorter delay
+            delay = rng.uniform(kill, kill + 1) * 1.1 * duration / KILLS
+            started_run = time.perf_counter()
+            killed = _run_and_kill(arguments, delay)
+            if killed:
+                break
+            duration = min(duration, time.perf_counter() - started_run)
         try:
             states = reference.states(_snapshot(out))
         except AssertionError as exc:
