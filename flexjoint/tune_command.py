@@ -24,7 +24,7 @@ from .events import input_schedule
 from .params import format_toml, load_parameter_file
 from .progress import Progress
 from .scenario import Run, Scenario, load_scenario
-from .tuning import BOUNDS, NOISE_WEIGHT, TuningCase, case_cost, tune
+from .tuning import BOUNDS, NOISE_WEIGHT, NoiseTerms, TuningCase, case_cost, tune
 
 __all__ = ["DEFAULT_VARY", "add_parser", "robust_plants", "tuning_cases"]
 
@@ -50,6 +50,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--noise-weight", type=float, default=NOISE_WEIGHT,
                         help=f"weight of the RMS deviation %% under noise (default "
                              f"{NOISE_WEIGHT:g})")
+    parser.add_argument("--rms-limit", type=float, default=None, metavar="PCT",
+                        help="a requirement on the RMS deviation %% under noise: every "
+                             "percent above it costs 100 (e.g. the PID's, with --start-from)")
     parser.add_argument("--start-from", type=Path, default=None, metavar="FILE.toml",
                         help="a parameter file ([PID] or [FuzzyPID]) put into the initial "
                              "population; a PID's values start the fuzzy PID from the "
@@ -75,22 +78,25 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     if args.population < 5 or args.generations < 1 or args.seed < 0 or not (
-            math.isfinite(args.noise_weight) and args.noise_weight >= 0):
-        raise UserError("--population must be >= 5, --generations >= 1, --seed >= 0 and "
-                        "--noise-weight a finite number >= 0")
+            math.isfinite(args.noise_weight) and args.noise_weight >= 0) or (
+            args.rms_limit is not None and not (math.isfinite(args.rms_limit)
+                                                and args.rms_limit > 0)):
+        raise UserError("--population must be >= 5, --generations >= 1, --seed >= 0, "
+                        "--noise-weight a finite number >= 0 and --rms-limit > 0")
     cases = [case for path in args.scenarios
              for case in tuning_cases(load_scenario(path), args.controller)]
     if not cases:
         raise UserError(f"no run of {', '.join(map(str, args.scenarios))} uses the "
                         f"controller {args.controller} (fmus.controller = \"{args.controller}\")")
     plants = robust_plants(args, cases) if args.robust else None
+    noise = NoiseTerms(args.noise_weight, args.rms_limit)
     with Progress(args.generations, f"tune {args.controller}") as progress:
         result = tune(args.controller, cases, population=args.population,
                       maxiter=args.generations, seed=args.seed,
                       progress=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"),
                       plants=plants, percentile=args.percentile,
                       workers=args.workers or os.cpu_count() or 1,
-                      noise_weight=args.noise_weight, start_points=_start_points(args))
+                      noise=noise, start_points=_start_points(args))
     output = args.output or Path(f"tuned_{args.controller}.toml")
     header = (f"flexjoint tune --controller {args.controller} --population {args.population} "
               f"--generations {args.generations} --seed {args.seed}\n"
@@ -101,10 +107,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         header += (f"\nrobust: --vary {' '.join(args.vary or DEFAULT_VARY)} --plants "
                    f"{args.plants} --percentile {args.percentile:g} (cost over the plants)")
     write_text_atomically(output, format_toml({args.controller: result.params}, header))
-    if args.noise_weight != NOISE_WEIGHT or args.start_from:
-        header += f"\n--noise-weight {args.noise_weight:g} --start-from {args.start_from}"
+    if args.noise_weight != NOISE_WEIGHT or args.start_from or args.rms_limit:
+        header += (f"\n--noise-weight {args.noise_weight:g} --rms-limit {args.rms_limit} "
+                   f"--start-from {args.start_from}")
     for case_number, case in enumerate(cases, start=1):
-        cost = case_cost(args.controller, result.params, case, args.noise_weight)
+        cost = case_cost(args.controller, result.params, case, noise)
         print(f"case {case_number}: cost {cost:.4f}")
     if plants is not None:
         print(f"robust cost (percentile {args.percentile:g} over {len(plants)} plants): "

@@ -7,7 +7,7 @@ the FMUs, without FMI):
 ``J = ITAE + settling_time_s + 0.5 * overshoot_pct``
 ``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
 ``    + NOISE_WEIGHT * rms_deviation_pct``  (cases with noise on the measured speed, RMS
-after it starts)
+after it starts; ``+ 100 * (rms_deviation_pct - limit)`` above a limit, if one is set)
 
 where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
 the times and percentages are those of :mod:`flexjoint.metrics` (a response that never
@@ -35,7 +35,7 @@ from .closed_loop import ClosedLoop
 from .events import first_step_at
 from .metrics import response_metrics
 
-__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "TuningCase", "TuningResult", "case_cost",
+__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms", "TuningCase", "TuningResult", "case_cost",
            "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
@@ -51,6 +51,9 @@ BOUNDS["FuzzyPID"] = {**BOUNDS["PID"], "q_e": (0.0, 1.0), "q_de": (0.0, 0.05),
 
 NOISE_WEIGHT = 1.0
 """Weight of the RMS deviation (%) under measurement noise in the cost."""
+
+LIMIT_PENALTY = 100.0
+"""Cost of each percent of RMS deviation above a limit (:class:`NoiseTerms`)."""
 
 PID_EQUIVALENT = {"s_Kp": 0.0, "s_Ki": 0.0, "s_Kd": 0.0}
 """With these scales the fuzzy PID's gains stay at Kp0, Ki0, Kd0: it is the PID."""
@@ -87,8 +90,26 @@ class TuningResult:
     evaluations: int
 
 
+@dataclass(frozen=True)
+class NoiseTerms:
+    """How the cost charges the RMS deviation (%) under measurement noise.
+
+    ``weight`` multiplies it; ``limit``, when given, is a requirement: every percent above
+    it costs :data:`LIMIT_PENALTY` more (the start point of ``--start-from`` a PID that meets
+    it keeps the search feasible).
+    """
+
+    weight: float = NOISE_WEIGHT
+    limit: float | None = None
+
+    def cost(self, rms_pct: float) -> float:
+        """The noise part of a case's cost."""
+        excess = 0.0 if self.limit is None else max(0.0, rms_pct - self.limit)
+        return self.weight * rms_pct + LIMIT_PENALTY * excess
+
+
 def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
-              noise_weight: float = NOISE_WEIGHT) -> float:
+              noise: NoiseTerms = NoiseTerms()) -> float:
     """The documented cost of one case for one parameter set (lower is better)."""
     loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
                       case.plant_params)
@@ -106,7 +127,7 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
     if load_step is not None:
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
     if case.noise_start is not None:
-        cost += noise_weight * m["rms_deviation_pct"]
+        cost += noise.cost(m["rms_deviation_pct"])
     return cost
 
 
@@ -114,7 +135,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
          maxiter: int = 40, seed: int = 1,
          progress: Callable[[int, float], None] | None = None,
          plants: Sequence[Mapping[str, float]] | None = None, percentile: float = 100.0,
-         workers: int = 1, noise_weight: float = NOISE_WEIGHT,
+         workers: int = 1, noise: NoiseTerms = NoiseTerms(),
          start_points: Sequence[Mapping[str, float]] = ()) -> TuningResult:
     """Search the controller's parameters in :data:`BOUNDS` by differential evolution.
 
@@ -137,8 +158,8 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
         See ``plants``.
     workers : int
         Processes evaluating candidates in parallel (robust tuning only).
-    noise_weight : float
-        Weight of the RMS deviation under noise (default :data:`NOISE_WEIGHT`).
+    noise : NoiseTerms
+        Weight of the RMS deviation under noise, and an optional limit on it.
     start_points : sequence of mappings
         Parameter sets put into the initial population in place of its first members (a
         PID's parameters given to the fuzzy PID start it from the equivalent fuzzy PID, see
@@ -152,7 +173,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     names = list(BOUNDS[controller])
     objective = _Objective(controller, tuple(names), tuple(cases),
                            None if plants is None else tuple(dict(p) for p in plants),
-                           percentile, noise_weight)
+                           percentile, noise)
     generation = [0]
 
     def callback(intermediate_result) -> None:
@@ -184,27 +205,27 @@ class _Objective:
     cases: tuple[TuningCase, ...]
     plants: tuple[dict[str, float], ...] | None
     percentile: float
-    noise_weight: float
+    noise: NoiseTerms
 
     def __call__(self, vector: np.ndarray) -> float:
         params = dict(zip(self.names, vector.tolist()))
         if self.plants is None:
-            return sum(case_cost(self.controller, params, case, self.noise_weight)
+            return sum(case_cost(self.controller, params, case, self.noise)
                        for case in self.cases)
         return robust_cost(self.controller, params, self.cases, self.plants, self.percentile,
-                           self.noise_weight)
+                           self.noise)
 
 
 def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[TuningCase],
                 plants: Sequence[Mapping[str, float]], percentile: float = 100.0,
-                noise_weight: float = NOISE_WEIGHT) -> float:
+                noise: NoiseTerms = NoiseTerms()) -> float:
     """The ``percentile`` (100: the worst) over ``plants`` of the summed cost of ``cases``.
 
     Each plant's parameters go over each case's own plant parameters.  A plant whose
     response is not finite makes the cost infinite, whatever the percentile.
     """
     costs = [sum(case_cost(controller, params, dataclasses.replace(
-        case, plant_params={**case.plant_params, **plant}), noise_weight) for case in cases)
+        case, plant_params={**case.plant_params, **plant}), noise) for case in cases)
         for plant in plants]
     if any(math.isinf(c) for c in costs):
         return math.inf

@@ -16,6 +16,7 @@ from flexjoint.params import load_parameter_file
 from flexjoint.tuning import (
     BOUNDS,
     PID_EQUIVALENT,
+    NoiseTerms,
     TuningCase,
     case_cost,
     robust_cost,
@@ -95,6 +96,7 @@ def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
     (None, ["--seed", "-1"], "--seed >= 0"),
     (None, ["--robust", "--vary", "controller.Kp0=0.5:2"], "tuning varies plant parameters"),
     (None, ["--robust", "--percentile", "150"], "--percentile within 0..100"),
+    (None, ["--rms-limit", "-0.1"], "--rms-limit > 0"),
     (None, ["--robust", "--vary", "plant.J2=abs:-1e-5:1e-5"], "J2"),
 ])
 def test_tune_refuses_bad_input_with_exit_2(tmp_path, capsys, edit, args, message):
@@ -152,3 +154,9 @@ def test_fuzzy_pid_started_from_a_pid_ends_no_worse_than_it():
     assert case_cost("FuzzyPID", equivalent, case) == pid_cost  # scales 0: the PID itself
     result = tune("FuzzyPID", [case], population=5, maxiter=1, seed=4, start_points=[pid])
     assert result.cost <= pid_cost
+
+
+def test_an_rms_limit_costs_100_per_percent_above_it_and_nothing_below():
+    assert NoiseTerms(2.0).cost(0.3) == pytest.approx(0.6)
+    assert NoiseTerms(2.0, limit=0.25).cost(0.2) == pytest.approx(0.4)
+    assert NoiseTerms(2.0, limit=0.25).cost(0.3) == pytest.approx(0.6 + 100 * 0.05)
