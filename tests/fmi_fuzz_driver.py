@@ -1,9 +1,9 @@
 """Child process of the FMI call fuzzer: replays sequences of FMI calls on one FMU.
 
 Run as ``python tests/fmi_fuzz_driver.py FMU_PATH``.  It reads batches from stdin, one JSON
-line each: ``{"sequences": [[call, ...], ...]}``, and answers each batch with one JSON line
-``{"results": [...]}``, one result per sequence.  A crash of the FMU kills this process, which
-the parent sees as an exit code or a signal.
+line each: ``{"sequences": [[call, ...], ...], "fresh_canonical": true}``, and answers each
+batch with one JSON line ``{"results": [...], "fresh": ...}``, one result per sequence.  A
+crash of the FMU kills this process, which the parent sees as an exit code or a signal.
 
 A call is a JSON list ``[name, *arguments]``:
 
@@ -18,7 +18,10 @@ Each sequence runs on a fresh instance.  Its result holds, per call, the FMI sta
 OK or Warning, as fmpy raises only above Warning), the statuses of the messages the FMU
 logged during the call, and the first such message.  After the sequence the instance is
 reset with ``fmi2Reset`` and runs the canonical trajectory (:func:`canonical`), whose outputs
-are returned for comparison with those of a fresh instance.
+are returned for comparison with those of a fresh instance.  With ``fresh_canonical``, a fresh
+instance runs it before the batch and the answer's ``fresh`` is its result; a sequence's
+outputs equal to it exactly are sent as :data:`SAME` instead of in full (they are most of the
+answer, and nearly always equal).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from fmpy.fmi2 import (
 from flexjoint.fmi_host import ExtractedFmu, LogEntry
 
 CANONICAL_STEPS = 8
+SAME = "same as fresh"
 
 
 def _status(call: Any, *args: Any) -> tuple[int, Any]:
@@ -66,15 +70,17 @@ class Instance:
         self.slave.fmi2FreeInstance(self.slave.component)
 
 
-def canonical(inst: Instance, md: Any) -> dict[str, Any]:
+def canonical(inst: Instance, refs: list[int], inputs: list[int]) -> dict[str, Any]:
     """Initialize, drive a few steps with fixed inputs, return statuses and all real values.
 
     Parameters
     ----------
     inst : Instance
         A freshly instantiated or reset instance.
-    md : ModelDescription
-        The FMU's model description.
+    refs : list of int
+        The value references of all the FMU's variables.
+    inputs : list of int
+        Those of its inputs.
 
     Returns
     -------
@@ -82,8 +88,6 @@ def canonical(inst: Instance, md: Any) -> dict[str, Any]:
         ``statuses`` of the calls and ``values``: every variable after each step, as
         ``repr`` strings so that NaN and -0.0 compare exactly.
     """
-    refs = [v.valueReference for v in md.modelVariables]
-    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
     slave = inst.slave
     statuses = [_status(slave.setupExperiment, None, 0.0)[0],
                 _status(slave.enterInitializationMode)[0],
@@ -111,9 +115,17 @@ class Replayer:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy_free)
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=fmu.directory,
-                               modelIdentifier=md.coSimulation.modelIdentifier,
-                               instanceName="fuzz")
+        self.slave = slave = FMU2Slave(guid=md.guid, unzipDirectory=fmu.directory,
+                                       modelIdentifier=md.coSimulation.modelIdentifier,
+                                       instanceName="fuzz")
+        self.refs = [v.valueReference for v in md.modelVariables]
+        self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        self._simple = {
+            "enter": slave.enterInitializationMode, "exit": slave.exitInitializationMode,
+            "terminate": slave.terminate, "set": slave.setReal, "get": slave.getReal,
+            "seti": slave.setInteger, "geti": slave.getInteger,
+            "setb": slave.setBoolean, "getb": slave.getBoolean,
+            "sets": slave.setString, "gets": slave.getString}
 
     def _on_log(self, env: object, instance: bytes, status: int, category: bytes,
                 message: bytes) -> None:
@@ -124,33 +136,51 @@ class Replayer:
         """A new instance of the FMU."""
         return Instance(self.slave, self._callbacks, self.log)
 
-    def run_sequence(self, calls: list[list[Any]]) -> dict[str, Any]:
+    def fresh_canonical(self) -> dict[str, Any]:
+        """:func:`canonical` on a new instance."""
+        fresh = self.instantiate()
+        reference = canonical(fresh, self.refs, self.inputs)
+        _status(fresh.slave.terminate)
+        fresh.free()
+        return reference
+
+    def run_sequence(self, calls: list[list[Any]],
+                     reference: dict[str, Any] | None = None) -> dict[str, Any]:
         """Run one sequence on a fresh instance, then reset it and run :func:`canonical`.
 
         Parameters
         ----------
         calls : list of list
             The calls, as described in the module docstring.
+        reference : dict, optional
+            The canonical result of a fresh instance.
 
         Returns
         -------
         dict
             ``calls``: ``[status, logged statuses, first message]`` per call;
-            ``reset``: the status of ``fmi2Reset``; ``canonical``: its result.
+            ``reset``: the status of ``fmi2Reset``; ``canonical``: its result, or
+            :data:`SAME` when it equals ``reference``.
         """
         inst = self.instantiate()
+        log = inst.log
         states: list[Any] = []
         clock = {"t": 0.0}
         out = []
         for call in calls:
-            before = len(inst.log)
+            before = len(log)
             status = self._call(inst, call, states, clock)
-            new = inst.log[before:]
-            out.append([status, [e.status for e in new], new[0].message if new else ""])
+            if len(log) == before:
+                out.append([status, [], ""])
+            else:
+                new = log[before:]
+                out.append([status, [e.status for e in new], new[0].message])
         for state in states:
             _status(inst.slave.freeFMUstate, state)
         reset = _status(inst.slave.reset)[0]
-        result = {"calls": out, "reset": reset, "canonical": canonical(inst, self.md)}
+        after = canonical(inst, self.refs, self.inputs)
+        result = {"calls": out, "reset": reset,
+                  "canonical": SAME if after == reference else after}
         _status(inst.slave.terminate)
         inst.free()
         return result
@@ -181,12 +211,7 @@ class Replayer:
             return _status(slave.setFMUstate, states[-1])[0] if states else 0
         if name == "serialize":
             return _status(slave.serializeFMUstate, states[-1])[0] if states else 0
-        simple = {"enter": slave.enterInitializationMode, "exit": slave.exitInitializationMode,
-                  "terminate": slave.terminate, "set": slave.setReal, "get": slave.getReal,
-                  "seti": slave.setInteger, "geti": slave.getInteger,
-                  "setb": slave.setBoolean, "getb": slave.getBoolean,
-                  "sets": slave.setString, "gets": slave.getString}
-        return _status(simple[name], *args)[0]
+        return _status(self._simple[name], *args)[0]
 
 
 def main() -> int:
@@ -196,14 +221,8 @@ def main() -> int:
     try:
         for line in sys.stdin:
             batch = json.loads(line)
-            results = [replayer.run_sequence(seq) for seq in batch["sequences"]]
-            if batch.get("fresh_canonical"):
-                fresh = replayer.instantiate()
-                reference = canonical(fresh, replayer.md)
-                _status(fresh.slave.terminate)
-                fresh.free()
-            else:
-                reference = None
+            reference = replayer.fresh_canonical() if batch.get("fresh_canonical") else None
+            results = [replayer.run_sequence(seq, reference) for seq in batch["sequences"]]
             sys.stdout.write(json.dumps({"results": results, "fresh": reference}) + "\n")
             sys.stdout.flush()
     finally:
