@@ -78,6 +78,7 @@ def sweep(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
     UserError
         A bad argument, scenario or range (before anything runs).
     """
+    from .metrics import METRIC_NAMES
     from .runner import prepare
     from .sweep import make_plan, nominal_value, parse_spec, parse_vary, sample_table, summarize
     from .sweep_outputs import write_sweep
@@ -89,6 +90,9 @@ def sweep(args: argparse.Namespace) -> tuple[dict[str, Any], Path]:
     if len(set(names)) < len(names):
         raise UserError(f"--vary names a parameter twice: {', '.join(names)}")
     specs = [parse_spec(text) for text in args.spec]
+    if args.scatter_metric is not None and args.scatter_metric not in METRIC_NAMES:
+        raise UserError(f"--scatter-metric {args.scatter_metric}: unknown metric (one of "
+                        f"{', '.join(METRIC_NAMES)})")
     [(scenario, infos)] = prepare([args.scenario], args.fmu_dir)
     if scenario.metrics_output is None or scenario.setpoint is None:
         raise UserError(f"{scenario.source}: metrics: a sweep needs [setpoint] and "

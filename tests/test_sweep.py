@@ -216,6 +216,7 @@ def test_sweep_command_writes_table_samples_and_plots(fmu_dir: Path, tmp_path: P
     (["--vary", "plant.nothing=0.9:1.1"], "has the parameter 'nothing'"),
     (["--vary", "plant.K=0.9:1.1", "--spec", "speed<=1"], "unknown metric 'speed'"),
     (["--vary", "plant.K=0.9:1.1", "--samples", "0"], "--samples"),
+    (["--vary", "plant.K=0.9:1.1", "--scatter-metric", "speed"], "--scatter-metric speed"),
     (["--vary", "plant.K=0.9:1.1", "--vary", "plant.K=0.8:1.2"], "twice"),
 ])
 def test_bad_sweep_arguments_exit_2_and_write_nothing(arguments: list[str], words: str,
