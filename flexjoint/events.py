@@ -62,11 +62,13 @@ class NoiseEvent:
 def whole_steps(start_time: float, stop_time: float, step_size: float) -> int | None:
     """The number of steps of ``step_size`` from start to stop, None if not a whole number.
 
-    Whole means within a billionth of a step (``0.3 / 0.1`` counts as 3).
+    Whole means within a billionth of a step, plus the rounding of long runs (``0.3 / 0.1``
+    counts as 3, and so does a billion steps of a nanosecond).
     """
-    count = round((stop_time - start_time) / step_size)
-    return count if abs(count * step_size - (stop_time - start_time)) <= 1e-9 * step_size \
-        else None
+    span = stop_time - start_time
+    count = round(span / step_size)
+    tolerance = 1e-9 * step_size + 1e-12 * abs(span)
+    return count if abs(count * step_size - span) <= tolerance else None
 
 
 def first_step_at(time: float, start_time: float, step_size: float) -> int:

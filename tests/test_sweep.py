@@ -243,8 +243,12 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_nothing(fmu_dir: Path,
     path = short_scenario(tmp_path)
     out = tmp_path / "out"
     mark = f"FLEXJOINT_TEST_MARK={uuid.uuid4().hex}"  # inherited by every worker process
+    # a shell's background job ignores SIGINT and its children inherit that: undo it first
+    main_with_sigint = ("import runpy, signal, sys; signal.signal(signal.SIGINT, "
+                        "signal.default_int_handler); sys.argv[0] = 'flexjoint'; "
+                        "runpy.run_module('flexjoint.cli', run_name='__main__')")
     process = subprocess.Popen(
-        [sys.executable, "-m", "flexjoint.cli", "sweep", str(path), "--vary",
+        [sys.executable, "-c", main_with_sigint, "sweep", str(path), "--vary",
          "plant.K=0.7:1.3", "--samples", "40", "--workers", "2", "-o", str(out),
          "--fmu-dir", str(fmu_dir)], stderr=subprocess.PIPE, text=True, cwd=ROOT,
         env={**os.environ, mark.split("=")[0]: mark.split("=")[1]})
