@@ -6,7 +6,9 @@ runs per sample) over K and J2 within +-30 %:
 * samples per second with 1 worker and with 2 workers (the pool of the default executor,
   worker start-up included), and their ratio (target >= 1.7 on 2 cores);
 * the time per sample with 1 worker against one in-process run of the same sample on a
-  warm master (the best of several), and the overhead (target <= 20 %).
+  warm master (the best of several), and the overhead (target <= 20 %);
+* the machine's own ceiling: a pure-Python loop in 1 and 2 processes (no FMU, no IPC), so the
+  sweep's scaling can be read against what the cores give at all.
 
 Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10]``.
 """
@@ -60,6 +62,29 @@ def single_sample_seconds(plan) -> float:
     return best
 
 
+def _spin(_: int) -> int:
+    total = 0
+    for i in range(3_000_000):
+        total += i * i % 7
+    return total
+
+
+def machine_scaling() -> float:
+    """How much faster 2 processes do 4 pure-Python loops than 1 process (the ceiling)."""
+    import multiprocessing
+
+    start = time.perf_counter()
+    for item in range(4):
+        _spin(item)
+    one = time.perf_counter() - start
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        pool.map(_spin, [0, 1])  # start-up
+        start = time.perf_counter()
+        pool.map(_spin, range(4))
+        two = time.perf_counter() - start
+    return one / two
+
+
 def main() -> None:
     """Measure and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -71,6 +96,7 @@ def main() -> None:
         single = single_sample_seconds(plan)
         one = pool_seconds(plan, 1)
         two = pool_seconds(plan, 2)
+        ceiling = machine_scaling()
     rate_one, rate_two = args.samples / one, args.samples / two
     per_sample = one / args.samples
     print(f"sweep of fig8_step ({args.stop_time:g} s, 3 runs per sample), {args.samples} "
@@ -78,6 +104,7 @@ def main() -> None:
     print(f"1 worker : {one:7.2f} s, {rate_one:6.2f} samples/s")
     print(f"2 workers: {two:7.2f} s, {rate_two:6.2f} samples/s")
     print(f"ratio 2/1 workers: {rate_two / rate_one:.2f} (target >= 1.7)")
+    print(f"machine ceiling, pure-Python loop in 2/1 processes: {ceiling:.2f}")
     print(f"one sample in process, warm master: {single * 1e3:.1f} ms; per sample in the "
           f"1-worker sweep: {per_sample * 1e3:.1f} ms")
     print(f"per-sample overhead: {100 * (per_sample / single - 1):.1f} % (target <= 20 %)")
