@@ -3,13 +3,15 @@
 This module only runs inside the built FMUs, where ``flexjoint build`` places this package
 beside the shared FMI shell under one bundle package (hence the ``..`` import).  The
 controller samples its inputs at the start of each step and holds ``e_a`` over the step.
+The control law is built, with its parameters bound, when the model starts and whenever a
+parameter is retuned, so a step only passes the inputs to it.
 """
 
 from __future__ import annotations
 
 from ..fmi_shell import TableSlave
-from .fuzzy_pid import fuzzy_pid_step, validate_fuzzy_pid_parameters
-from .pid import PidState, pid_step, validate_parameters
+from .fuzzy_pid import FuzzyPidLaw, validate_fuzzy_pid_parameters
+from .pid import PidLaw, PidState, validate_parameters
 from .variables import (
     FUZZY_DEFAULTS,
     FUZZY_DESCRIPTION,
@@ -21,17 +23,36 @@ from .variables import (
 
 
 class _ControllerSlave(TableSlave):
-    """What both controllers share: the PID state, its FMU state and the measured inputs."""
+    """What both controllers share: the PID state, the bound law, the FMU state, the step."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._state = PidState()
+        self._law: PidLaw | FuzzyPidLaw | None = None
         self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0
+
+    def _bind_law(self) -> PidLaw | FuzzyPidLaw:
+        """The control law with the current parameters (they are valid)."""
+        raise NotImplementedError
+
+    def _store_gains(self, gains: tuple[float, ...]) -> None:
+        """Store ``(dKp, dKi, dKd, Kp, Ki, Kd)`` in the gain outputs this FMU has."""
+        self.Kp, self.Ki, self.Kd = gains[3], gains[4], gains[5]
 
     def _start(self) -> None:
         self._state = PidState()
+        self._law = self._bind_law()
         self.e_a = 0.0
         self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0  # in force until the first step
+
+    def _retune(self, name: str, value: float) -> None:
+        super()._retune(name, value)
+        self._law = self._bind_law()  # the value in force now: the new one, or the old one kept
+
+    def _advance(self, current_time: float, step_size: float) -> None:
+        self.e_a, _, _, gains, self._state = self._law.step(
+            self._state, self.omega_ref, self.omega2, self.omega1, step_size)
+        self._store_gains(gains)
 
     def _internal_state(self) -> list[float]:
         return list(self._state.to_tuple())
@@ -54,12 +75,9 @@ class PID(_ControllerSlave):
     def _check_parameters(self) -> list[str]:
         return validate_parameters(self.parameter_values())
 
-    def _advance(self, current_time: float, step_size: float) -> None:
-        step = pid_step(self._state, omega_ref=self.omega_ref, omega2=self.omega2,
-                        omega1=self.omega1, h=step_size, Kp=self.Kp0, Ki=self.Ki0, Kd=self.Kd0,
-                        k_sync=self.k_sync, u_max=self.u_max, tau_de=self.tau_de)
-        self._state = step.state
-        self.e_a, self.Kp, self.Ki, self.Kd = step.u, self.Kp0, self.Ki0, self.Kd0
+    def _bind_law(self) -> PidLaw:
+        return PidLaw(Kp=self.Kp0, Ki=self.Ki0, Kd=self.Kd0, k_sync=self.k_sync,
+                      u_max=self.u_max, tau_de=self.tau_de)
 
 
 class FuzzyPID(_ControllerSlave):
@@ -76,12 +94,8 @@ class FuzzyPID(_ControllerSlave):
     def _check_parameters(self) -> list[str]:
         return validate_fuzzy_pid_parameters(self.parameter_values())
 
-    def _advance(self, current_time: float, step_size: float) -> None:
-        step = fuzzy_pid_step(self._state, omega_ref=self.omega_ref, omega2=self.omega2,
-                              omega1=self.omega1, h=step_size, Kp0=self.Kp0, Ki0=self.Ki0,
-                              Kd0=self.Kd0, q_e=self.q_e, q_de=self.q_de, s_Kp=self.s_Kp,
-                              s_Ki=self.s_Ki, s_Kd=self.s_Kd, k_sync=self.k_sync,
-                              u_max=self.u_max, tau_de=self.tau_de)
-        self._state = step.state
-        self.e_a = step.u
-        self.dKp, self.dKi, self.dKd, self.Kp, self.Ki, self.Kd = step.gains
+    def _bind_law(self) -> FuzzyPidLaw:
+        return FuzzyPidLaw(**self.parameter_values())
+
+    def _store_gains(self, gains: tuple[float, ...]) -> None:
+        self.dKp, self.dKi, self.dKd, self.Kp, self.Ki, self.Kd = gains

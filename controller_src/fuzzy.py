@@ -10,8 +10,12 @@ small but nonzero at every other centre, and the engine keeps it.
 Inference (eqs. 19-22): rule ``(i, j)`` of Table 1 fires with the strength
 ``w_ij = min(mu_i(x), mu_j(y))``; its output is the centre of its consequent set (-3..3); each
 output is the centre average ``y* = sum(w_ij * ybar_ij) / sum(w_ij)`` of eq. (22) over all 49
-rules. Rules whose strength is exactly zero are skipped (they add exactly zero); every nonzero
-strength, however small, is kept, so the result is the exact eq. (22).
+rules. At most four sets of an input have a nonzero membership (NB, PB and the two triangles
+around it), so :func:`infer` sums, row by row, the 16 rules of those four sets of each input (a
+triangle that is absent or ends at the input takes part with membership 0.0).  The rules left
+out, and the zero-strength ones taken along, add exactly nothing: a running sum that starts at
++0.0 never becomes -0.0, and adding +-0.0 to it changes no bit.  Every nonzero strength,
+however small, is kept, so the result is the exact eq. (22).
 
 Both inputs are clipped to [-3, 3] before inference: eq. (18) ends the universe at +-3, so an
 input beyond it is read as the edge value (the quantisation factors of the controller decide
@@ -59,6 +63,7 @@ TABLE1_PATH = Path(__file__).with_name("table1.txt")
 
 _LIMIT = 3.0
 _GAUSS_K = 1.0 / (2.0 * SIGMA * SIGMA)
+_ABSENT = 3  # the set index given to a triangle that is not there (its membership is 0.0)
 _GAUSSIAN = np.array([True, False, False, False, False, False, True])
 _CHUNK = 65536
 
@@ -144,19 +149,27 @@ def infer(x: float, y: float) -> tuple[float, float, float]:
     """
     if math.isnan(x) or math.isnan(y):
         raise ValueError(f"fuzzy inputs must not be NaN (x={x}, y={y})")
-    rows = _active_sets(max(min(float(x), _LIMIT), -_LIMIT))
-    cols = _active_sets(max(min(float(y), _LIMIT), -_LIMIT))
+    x, y = float(x), float(y)
+    # conditional expressions, not min()/max(): in CPython 3.11 a call of those costs
+    # several times the comparison it makes (this runs at every controller step)
+    x = _LIMIT if x > _LIMIT else (-_LIMIT if x < -_LIMIT else x)  # noqa: FURB136
+    y = _LIMIT if y > _LIMIT else (-_LIMIT if y < -_LIMIT else y)  # noqa: FURB136
+    floor_y = math.floor(y)
+    (c0, _), (c1, _), (c2, _), (c3, _) = _memberships(y, floor_y)
+    cells = _CELLS[floor_y + 3]
     total = sum_p = sum_i = sum_d = 0.0
-    for i, mu_x in rows:
-        rules = _RULES[i]
-        for j, mu_y in cols:
-            # min(), a call, would cost ~40 % of the whole inference
-            weight = mu_x if mu_x < mu_y else mu_y  # noqa: FURB136
-            p, q, r = rules[j]
-            total += weight
-            sum_p += weight * p
-            sum_i += weight * q
-            sum_d += weight * r
+    for mu, i in _memberships(x, math.floor(x)):
+        # the row's four rules in order, each w = min(mu, c) as the comparison writes it
+        w0 = mu if mu < c0 else c0  # noqa: FURB136
+        w1 = mu if mu < c1 else c1  # noqa: FURB136
+        w2 = mu if mu < c2 else c2  # noqa: FURB136
+        w3 = mu if mu < c3 else c3  # noqa: FURB136
+        p0, p1, p2, p3, i0, i1, i2, i3, d0, d1, d2, d3 = cells[i]
+        # left to right: the same additions, in the same order, as one += per rule
+        total = total + w0 + w1 + w2 + w3
+        sum_p = sum_p + w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3
+        sum_i = sum_i + w0 * i0 + w1 * i1 + w2 * i2 + w3 * i3
+        sum_d = sum_d + w0 * d0 + w1 * d1 + w2 * d2 + w3 * d3
     return sum_p / total, sum_i / total, sum_d / total
 
 
@@ -197,17 +210,23 @@ def _centre_average(mu_x: np.ndarray, mu_y: np.ndarray) -> np.ndarray:
     return numerator / weight.sum(axis=(1, 2))[:, None]
 
 
-def _active_sets(v: float) -> list[tuple[int, float]]:
-    """``(set index, membership)`` of every set whose membership at ``v`` is nonzero."""
-    active = [(0, math.exp(-(v + 3.0) * (v + 3.0) * _GAUSS_K))]
-    k = math.floor(v)
-    for centre in (k, k + 1):
-        if -2 <= centre <= 2:
-            mu = 1.0 - abs(v - centre)
-            if mu > 0.0:
-                active.append((centre + 3, mu))
-    active.append((6, math.exp(-(v - 3.0) * (v - 3.0) * _GAUSS_K)))
-    return active
+def _memberships(v: float, k: int) -> tuple[tuple[float, int], ...]:
+    """``(membership, set index)`` of NB, the triangles centred at ``k = floor(v)`` and ``k + 1``, PB.
+
+    ``v`` is on [-3, 3].  A centre outside -2..2 has no triangle: it is given the
+    membership 0.0 (and the index :data:`_ABSENT`), as is a triangle that ends at ``v``.
+    """
+    return (
+        (math.exp(-(v + 3.0) * (v + 3.0) * _GAUSS_K), 0),
+        (1.0 - (v - k), k + 3) if -2 <= k <= 2 else (0.0, _ABSENT),  # v - k >= 0
+        (1.0 - (k + 1 - v), k + 4) if -3 <= k <= 1 else (0.0, _ABSENT),  # k + 1 - v > 0
+        (math.exp(-(v - 3.0) * (v - 3.0) * _GAUSS_K), 6),
+    )
+
+
+def _column_sets(k: int) -> tuple[int, int, int, int]:
+    """The set indices :func:`_memberships` gives for ``floor(v) = k``, in its order."""
+    return (0, k + 3 if -2 <= k <= 2 else _ABSENT, k + 4 if -3 <= k <= 1 else _ABSENT, 6)
 
 
 def _parse_row(tokens: list[str], label: str, where: str) -> tuple[Cell, ...]:
@@ -239,6 +258,13 @@ RULE_LABELS: tuple[tuple[Cell, ...], ...] = load_rule_table()
 RULE_TABLE: np.ndarray = _centres_of(RULE_LABELS)
 """Centres of the consequents, shape (7, 7, 3): ``[i, j] = (dKp, dKi, dKd)`` on [-3, 3]."""
 
-_RULES: tuple[tuple[tuple[float, float, float], ...], ...] = tuple(
-    tuple((float(p), float(q), float(r)) for p, q, r in row) for row in RULE_TABLE
+_CELLS: tuple[tuple[tuple[float, ...], ...], ...] = tuple(
+    tuple(
+        tuple(float(RULE_TABLE[i, j, out]) for out in range(3) for j in _column_sets(k))
+        for i in range(7)
+    )
+    for k in range(-3, 4)
 )
+"""The consequents :func:`infer` reads: ``_CELLS[k + 3][i]`` holds, for the rate's sets when
+``floor(rate) = k`` (:func:`_column_sets`), the dKp centres of row ``i``'s four rules, then
+their dKi centres, then their dKd centres."""

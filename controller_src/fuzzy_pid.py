@@ -16,9 +16,11 @@ from .fuzzy import infer
 from .pid import (
     PARAMETER_RULES,
     U_MAX,
+    Gains,
+    LawStep,
     PidState,
     error_rate,
-    pid_output,
+    pid_law,
     speed_error,
     validate_parameters,
 )
@@ -26,6 +28,7 @@ from .pid import (
 __all__ = [
     "FUZZY_PARAMETER_RULES",
     "FuzzyGains",
+    "FuzzyPidLaw",
     "FuzzyPidStep",
     "fuzzy_gains",
     "fuzzy_pid_step",
@@ -69,6 +72,59 @@ class FuzzyPidStep(NamedTuple):
     """The state for the next step."""
 
 
+class FuzzyPidLaw:
+    """The fuzzy PID with its parameters bound: the gain schedule, then the PID law.
+
+    The controller FMU and the closed loop build one when the parameters are set or change,
+    so a step passes only the inputs and gets plain tuples back (no keyword call, no named
+    tuple but the state).  :func:`fuzzy_gains` and :func:`fuzzy_pid_step` are the same
+    schedule and law for one call.
+
+    Parameters
+    ----------
+    Kp0, Ki0, Kd0, q_e, q_de, s_Kp, s_Ki, s_Kd : float
+        See :func:`fuzzy_gains`.
+    k_sync, u_max, tau_de : float
+        See :func:`.pid.pid_output` and :func:`.pid.error_rate`.
+    """
+
+    __slots__ = ("k_sync", "kd0", "ki0", "kp0", "q_de", "q_e", "s_kd", "s_ki", "s_kp", "tau_de",
+                 "u_max")
+
+    def __init__(self, *, Kp0: float, Ki0: float, Kd0: float, q_e: float, q_de: float,
+                 s_Kp: float, s_Ki: float, s_Kd: float, k_sync: float = 0.0,
+                 u_max: float = U_MAX, tau_de: float = 0.0) -> None:
+        self.kp0, self.ki0, self.kd0 = Kp0, Ki0, Kd0
+        self.q_e, self.q_de = q_e, q_de
+        self.s_kp, self.s_ki, self.s_kd = s_Kp, s_Ki, s_Kd
+        self.k_sync, self.u_max, self.tau_de = k_sync, u_max, tau_de
+
+    def gains(self, d: float, dd: float) -> Gains:
+        """The gain schedule of eqs. (15)-(17) for deviation ``d`` and rate ``dd``.
+
+        Returns ``(dKp, dKi, dKd, Kp, Ki, Kd)`` with ``dK = s_K * y_K`` and
+        ``K = max(0, K0 + dK)``.
+        """
+        y_p, y_i, y_d = infer(self.q_e * d, self.q_de * dd)  # infer clips to [-3, 3]
+        d_kp, d_ki, d_kd = self.s_kp * y_p, self.s_ki * y_i, self.s_kd * y_d
+        kp, ki, kd = self.kp0 + d_kp, self.ki0 + d_ki, self.kd0 + d_kd
+        # max(0.0, k) written out: a min()/max() call costs several times the comparison
+        kp = kp if kp > 0.0 else 0.0  # noqa: FURB136
+        ki = ki if ki > 0.0 else 0.0  # noqa: FURB136
+        kd = kd if kd > 0.0 else 0.0  # noqa: FURB136
+        return d_kp, d_ki, d_kd, kp, ki, kd
+
+    def step(self, state: PidState, omega_ref: float, omega2: float, omega1: float, h: float
+             ) -> LawStep:
+        """One step from ``state``: error and rate, gain schedule on ``(-e, -de)``, PID law."""
+        e = speed_error(omega_ref, omega2)
+        de = error_rate(state, e, h=h, tau_de=self.tau_de)
+        gains = self.gains(-e, -de)
+        u, next_state = pid_law(state, e, de, h, gains[3], gains[4], gains[5],
+                                self.k_sync * (omega1 - omega2), self.u_max)
+        return u, e, de, gains, next_state
+
+
 def fuzzy_gains(
     d: float,
     dd: float,
@@ -100,11 +156,9 @@ def fuzzy_gains(
     FuzzyGains
         ``(dKp, dKi, dKd, Kp, Ki, Kd)`` with ``K = max(0, K0 + dK)``.
     """
-    y_p, y_i, y_d = infer(q_e * d, q_de * dd)  # infer clips its inputs to [-3, 3]
-    d_kp, d_ki, d_kd = s_Kp * y_p, s_Ki * y_i, s_Kd * y_d
-    return FuzzyGains(
-        d_kp, d_ki, d_kd, max(0.0, Kp0 + d_kp), max(0.0, Ki0 + d_ki), max(0.0, Kd0 + d_kd)
-    )
+    law = FuzzyPidLaw(Kp0=Kp0, Ki0=Ki0, Kd0=Kd0, q_e=q_e, q_de=q_de, s_Kp=s_Kp, s_Ki=s_Ki,
+                      s_Kd=s_Kd)
+    return FuzzyGains(*law.gains(d, dd))
 
 
 def fuzzy_pid_step(
@@ -145,35 +199,15 @@ def fuzzy_pid_step(
     -------
     FuzzyPidStep
         The command, the error, the rate used, the gains and the next state.
+
+    See Also
+    --------
+    FuzzyPidLaw : the same law with the parameters bound, for many steps.
     """
-    e = speed_error(omega_ref, omega2)
-    de = error_rate(state, e, h=h, tau_de=tau_de)
-    gains = fuzzy_gains(
-        -e,
-        -de,
-        q_e=q_e,
-        q_de=q_de,
-        s_Kp=s_Kp,
-        s_Ki=s_Ki,
-        s_Kd=s_Kd,
-        Kp0=Kp0,
-        Ki0=Ki0,
-        Kd0=Kd0,
-    )
-    step = pid_output(
-        state,
-        e,
-        de,
-        h=h,
-        Kp=gains.Kp,
-        Ki=gains.Ki,
-        Kd=gains.Kd,
-        omega1=omega1,
-        omega2=omega2,
-        k_sync=k_sync,
-        u_max=u_max,
-    )
-    return FuzzyPidStep(step.u, e, de, gains, step.state)
+    law = FuzzyPidLaw(Kp0=Kp0, Ki0=Ki0, Kd0=Kd0, q_e=q_e, q_de=q_de, s_Kp=s_Kp, s_Ki=s_Ki,
+                      s_Kd=s_Kd, k_sync=k_sync, u_max=u_max, tau_de=tau_de)
+    u, e, de, gains, next_state = law.step(state, omega_ref, omega2, omega1, h)
+    return FuzzyPidStep(u, e, de, FuzzyGains(*gains), next_state)
 
 
 def validate_fuzzy_pid_parameters(params: Mapping[str, object]) -> list[str]:

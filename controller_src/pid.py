@@ -20,7 +20,8 @@ A sample-and-hold controller: at the start of each communication step of length 
   saturates.  So the integral cannot wind up (under a held error ``e > 0`` with
   ``Kd = k_sync = 0`` it stays at most ``u_max - Kp*e``), and the command reaches ``u_max``.
 
-Everything here is a pure function of its arguments: the state lives in :class:`PidState`.
+Everything here is a pure function of its arguments: the state lives in :class:`PidState`
+(:class:`PidLaw` only binds the parameters).
 """
 
 from __future__ import annotations
@@ -33,9 +34,13 @@ from typing import NamedTuple
 __all__ = [
     "PARAMETER_RULES",
     "U_MAX",
+    "Gains",
+    "LawStep",
+    "PidLaw",
     "PidState",
     "PidStep",
     "error_rate",
+    "pid_law",
     "pid_output",
     "pid_step",
     "speed_error",
@@ -191,14 +196,90 @@ def pid_output(
     PidStep
         ``u`` with anti-windup (see the module docstring), ``e``, ``de`` and the new state.
     """
-    rest = Kp * e + Kd * de - k_sync * (omega1 - omega2)
-    integral = state.integral + Ki * e * h
-    if rest + integral > u_max and e > 0.0:  # anti-windup: integrate only up to the limit
-        integral = max(state.integral, min(integral, u_max - rest))
-    elif rest + integral < -u_max and e < 0.0:
-        integral = min(state.integral, max(integral, -u_max - rest))
-    u = max(min(rest + integral, u_max), -u_max)
-    return PidStep(u, e, de, PidState(integral, e, de, True))
+    u, state = pid_law(state, e, de, h, Kp, Ki, Kd, k_sync * (omega1 - omega2), u_max)
+    return PidStep(u, e, de, state)
+
+
+def pid_law(state: PidState, e: float, de: float, h: float, Kp: float, Ki: float, Kd: float,
+            sync: float, u_max: float) -> tuple[float, PidState]:
+    """The PID law with anti-windup (the module docstring): the command and the next state.
+
+    Parameters
+    ----------
+    state : PidState
+        The state from the last step.
+    e, de, h, Kp, Ki, Kd, u_max : float
+        As in :func:`pid_output`.
+    sync : float
+        The speed-difference term ``k_sync * (omega1 - omega2)``, subtracted from the output.
+
+    Returns
+    -------
+    tuple
+        The command on ``[-u_max, u_max]`` and the state to carry to the next step.
+
+    Notes
+    -----
+    Positional, returning a plain tuple, and written with conditional expressions instead
+    of ``min``/``max`` (their exact equivalents, NaN included): this runs at every step of
+    the controller FMUs, where CPython 3.11's keyword calls, extra named tuples and
+    ``min``/``max`` calls would cost more than the arithmetic.
+    """
+    rest = Kp * e + Kd * de - sync
+    old = state.integral
+    new = old + Ki * e * h
+    if rest + new > u_max and e > 0.0:  # anti-windup: integrate only up to the limit
+        bound = u_max - rest
+        new = bound if bound < new else new  # min(new, bound)  # noqa: FURB136
+        new = new if new > old else old  # max(old, ...)  # noqa: FURB136
+    elif rest + new < -u_max and e < 0.0:
+        bound = -u_max - rest
+        new = bound if bound > new else new  # max(new, bound)  # noqa: FURB136
+        new = new if new < old else old  # min(old, ...)  # noqa: FURB136
+    u = rest + new
+    u = u_max if u_max < u else u  # min(u, u_max)  # noqa: FURB136
+    u = -u_max if -u_max > u else u  # max(..., -u_max)  # noqa: FURB136
+    return u, PidState(new, e, de, True)
+
+
+Gains = tuple[float, float, float, float, float, float]
+"""``(dKp, dKi, dKd, Kp, Ki, Kd)``: the increments and the gains in force over a step."""
+
+LawStep = tuple[float, float, float, Gains, PidState]
+"""What a control law's ``step`` returns: ``(u, e, de, gains, next state)``."""
+
+
+class PidLaw:
+    """The fixed-gain PID with its parameters bound: one :meth:`step` per sample.
+
+    The controller FMU and the closed loop build one when the parameters are set or change,
+    so a step passes only the inputs and gets plain tuples back (no keyword call, no named
+    tuple but the state).  :func:`pid_step` is the same law for one step.
+
+    Parameters
+    ----------
+    Kp, Ki, Kd : float
+        Gains.
+    k_sync, u_max, tau_de : float
+        See :func:`pid_output` and :func:`error_rate`.
+    """
+
+    __slots__ = ("_gains", "k_sync", "kd", "ki", "kp", "tau_de", "u_max")
+
+    def __init__(self, *, Kp: float, Ki: float, Kd: float, k_sync: float = 0.0,
+                 u_max: float = U_MAX, tau_de: float = 0.0) -> None:
+        self.kp, self.ki, self.kd = Kp, Ki, Kd
+        self.k_sync, self.u_max, self.tau_de = k_sync, u_max, tau_de
+        self._gains: Gains = (0.0, 0.0, 0.0, Kp, Ki, Kd)
+
+    def step(self, state: PidState, omega_ref: float, omega2: float, omega1: float, h: float
+             ) -> LawStep:
+        """One step from ``state``; the gains are the fixed ones (no increments)."""
+        e = speed_error(omega_ref, omega2)
+        de = error_rate(state, e, h=h, tau_de=self.tau_de)
+        u, next_state = pid_law(state, e, de, h, self.kp, self.ki, self.kd,
+                                self.k_sync * (omega1 - omega2), self.u_max)
+        return u, e, de, self._gains, next_state
 
 
 def pid_step(
@@ -215,7 +296,7 @@ def pid_step(
     u_max: float = U_MAX,
     tau_de: float = 0.0,
 ) -> PidStep:
-    """One step of the fixed-gain PID: error, rate, then :func:`pid_output`.
+    """One step of the fixed-gain PID: error, rate, then :func:`pid_output`'s law.
 
     Parameters
     ----------
@@ -234,22 +315,14 @@ def pid_step(
     -------
     PidStep
         The command, the error, the rate used and the next state.
+
+    See Also
+    --------
+    PidLaw : the same law with the parameters bound, for many steps.
     """
-    e = speed_error(omega_ref, omega2)
-    de = error_rate(state, e, h=h, tau_de=tau_de)
-    return pid_output(
-        state,
-        e,
-        de,
-        h=h,
-        Kp=Kp,
-        Ki=Ki,
-        Kd=Kd,
-        omega1=omega1,
-        omega2=omega2,
-        k_sync=k_sync,
-        u_max=u_max,
-    )
+    law = PidLaw(Kp=Kp, Ki=Ki, Kd=Kd, k_sync=k_sync, u_max=u_max, tau_de=tau_de)
+    u, e, de, _, next_state = law.step(state, omega_ref, omega2, omega1, h)
+    return PidStep(u, e, de, next_state)
 
 
 def validate_parameters(

@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import traceback
 from abc import abstractmethod
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -48,8 +50,21 @@ _VARIABILITY = {
 }
 
 
+_READERS_KEPT = 64  # distinct getReal reference lists whose readers are kept (a master has a few)
+
+
 def _describe(exc: Exception) -> str:
     return traceback.format_exception_only(type(exc), exc)[-1].strip()
+
+
+def _values_getter(names: Sequence[str]) -> Callable[[object], tuple[Any, ...]]:
+    """A function that reads the named attributes of an object as one tuple, in one C call."""
+    if len(names) > 1:
+        return operator.attrgetter(*names)
+    if names:
+        one = operator.attrgetter(names[0])
+        return lambda obj: (one(obj),)
+    return lambda obj: ()
 
 
 def _baked_start_values(model_name: str) -> dict[str, float]:
@@ -64,6 +79,18 @@ class TableSlave(Fmi2Slave):
 
     Subclasses set ``VARIABLES`` (tuples ``(name, causality, variability, unit,
     description)``), ``DEFAULTS`` (start values by name) and implement the hooks.
+
+    Every variable holds a Python float: the start values, ``fmi2SetReal`` and the FMU
+    state go through ``float()``, and the models store float results.  So ``fmi2GetReal``
+    reads the attributes as they are.
+
+    The calls a master makes at every step (``fmi2SetReal`` of inputs, ``fmi2DoStep``,
+    ``fmi2GetReal``) take a fast path that makes the same checks as the full one with less
+    work: a table of what a plain ``fmi2SetReal`` may assign in the current state (rebuilt
+    when the state changes), the common case of ``fmi2DoStep`` tested in one expression, and
+    one attribute reader per reference list read.  Anything off that path (an unknown
+    reference, an output, a parameter, a refused step) goes through the full checks, which
+    log the reason.
     """
 
     VARIABLES: ClassVar[tuple[tuple[str, str, str, str, str], ...]] = ()
@@ -83,7 +110,10 @@ class TableSlave(Fmi2Slave):
             ))
             self._by_ref[len(self._by_ref)] = (name, causality, variability)
         self._inputs = [name for name, causality, *_ in self.VARIABLES if causality == "input"]
-        self._phase = "instantiated"  # -> initialization -> stepping -> terminated
+        self._input_values = _values_getter(self._inputs)
+        self._readers: dict[tuple[int, ...], Callable[[object], tuple[Any, ...]]] = {}
+        self._assignable: dict[int, str] = {}
+        self._enter_phase("instantiated")  # -> initialization -> stepping -> terminated
         self._refusal = ""
         self._time = 0.0
 
@@ -104,7 +134,7 @@ class TableSlave(Fmi2Slave):
     def enter_initialization_mode(self) -> None:
         """Enter initialization: parameters and inputs may still be set."""
         if not self._out_of_order("enterInitializationMode", ("instantiated",)):
-            self._phase = "initialization"
+            self._enter_phase("initialization")
 
     def exit_initialization_mode(self) -> None:
         """Check the parameters and start the model; log every problem as an error."""
@@ -114,7 +144,7 @@ class TableSlave(Fmi2Slave):
         if self._out_of_order("exitInitializationMode", ("initialization",)):
             return
         problems = self._check_parameters()
-        self._phase = "stepping"
+        self._enter_phase("stepping")
         if problems:
             self._refuse("impossible parameters: " + "; ".join(problems))
             return
@@ -123,7 +153,13 @@ class TableSlave(Fmi2Slave):
     def terminate(self) -> None:
         """End the simulation; further steps are refused."""
         self._out_of_order("terminate", ("initialization", "stepping"))
-        self._phase = "terminated"
+        self._enter_phase("terminated")
+
+    def _enter_phase(self, phase: str) -> None:
+        """Go to ``phase`` and list what a plain ``fmi2SetReal`` may assign in it."""
+        self._phase = phase
+        self._assignable = {vr: name for vr, (name, causality, variability) in self._by_ref.items()
+                            if self._set_action(causality, variability) == "assign"}
 
     def _out_of_order(self, call: str, allowed: tuple[str, ...]) -> bool:
         """Log an error and return True when ``call`` is not allowed in the current state."""
@@ -148,6 +184,20 @@ class TableSlave(Fmi2Slave):
             return False
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
+        """Why ``doStep(current_time, step_size)`` is refused now ('' when it is not)."""
+        t = self._time
+        slack = 1e-9 * (t if t > 1.0 else (-t if t < -1.0 else 1.0))  # 1e-9 * max(1, |t|)
+        if (not self._refusal and self._phase == "stepping" and 0.0 < step_size < math.inf
+                and -slack <= current_time - t <= slack
+                and all(map(math.isfinite, self._input_values(self)))):
+            return ""  # the common case, in one test (False for NaN too)
+        return self._step_refusal(current_time, step_size, slack)
+
+    def _step_refusal(self, current_time: float, step_size: float, slack: float) -> str:
+        """The first reason, in this order, why a step is refused ('' for none).
+
+        ``slack`` is how far ``current_time`` may be from the FMU's time.
+        """
         if self._refusal:
             return self._refusal
         if self._phase != "stepping":
@@ -156,35 +206,53 @@ class TableSlave(Fmi2Slave):
             return f"step size {step_size!r} must be finite and > 0"
         if not -math.inf < current_time < math.inf:
             return f"current time {current_time!r} is not finite"
-        tolerance = 1e-9 * max(1.0, abs(self._time))
-        if not -tolerance <= current_time - self._time <= tolerance:
+        if not -slack <= current_time - self._time <= slack:
             return f"current time {current_time!r} does not match the FMU's time {self._time!r}"
-        for name in self._inputs:
-            if not math.isfinite(getattr(self, name)):
-                bad = [f"{n} = {getattr(self, n)!r}" for n in self._inputs
-                       if not math.isfinite(getattr(self, n))]
-                return "non-finite input " + ", ".join(bad)
-        return ""
+        bad = [f"{n} = {getattr(self, n)!r}" for n in self._inputs
+               if not math.isfinite(getattr(self, n))]
+        return "non-finite input " + ", ".join(bad) if bad else ""
 
     # --- values ------------------------------------------------------------------------
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         """Set variables; unknown references and late parameter changes are logged and ignored."""
-        self._guard(self._set_real, vrs, values)
+        try:
+            assignable = self._assignable
+            for vr, value in zip(vrs, values):
+                name = assignable.get(vr)
+                if name is None:
+                    self._set_checked(vr, value)
+                else:
+                    setattr(self, name, float(value))
+        except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
+            self._refuse(f"internal error in set_real: {_describe(exc)}")
 
-    def _set_real(self, vrs: list[int], values: list[float]) -> None:
-        for vr, value in zip(vrs, values):
-            entry = self._by_ref.get(vr)
-            if entry is None:
-                self._log_error(f"setReal: unknown value reference {vr}")
-            elif entry[1] == "output":
-                self._log_error(f"setReal: '{entry[0]}' is an output and cannot be set")
-            elif entry[2] == "fixed" and self._phase not in ("instantiated", "initialization"):
-                self._log_error(f"setReal: fixed parameter '{entry[0]}' cannot change after "
-                                "initialization (set it before fmi2ExitInitializationMode)")
-            elif entry[2] == "tunable" and self._phase == "stepping":
-                self._retune(entry[0], float(value))
-            else:
-                setattr(self, entry[0], float(value))
+    def _set_action(self, causality: str, variability: str) -> str:
+        """What ``fmi2SetReal`` does to such a variable now: assign, retune, or refuse why."""
+        if causality == "output":
+            return "output"
+        if variability == "fixed" and self._phase not in ("instantiated", "initialization"):
+            return "fixed"
+        if variability == "tunable" and self._phase == "stepping":
+            return "retune"
+        return "assign"
+
+    def _set_checked(self, vr: int, value: float) -> None:
+        """Set one variable that is not plainly assignable now: refuse it, or retune it."""
+        entry = self._by_ref.get(vr)
+        if entry is None:
+            self._log_error(f"setReal: unknown value reference {vr}")
+            return
+        name, causality, variability = entry
+        action = self._set_action(causality, variability)
+        if action == "output":
+            self._log_error(f"setReal: '{name}' is an output and cannot be set")
+        elif action == "fixed":
+            self._log_error(f"setReal: fixed parameter '{name}' cannot change after "
+                            "initialization (set it before fmi2ExitInitializationMode)")
+        elif action == "retune":
+            self._retune(name, float(value))
+        else:
+            setattr(self, name, float(value))
 
     def _retune(self, name: str, value: float) -> None:
         """Change a tunable parameter while stepping; an impossible value is refused."""
@@ -198,13 +266,26 @@ class TableSlave(Fmi2Slave):
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """Get variables; an unknown reference is logged and read as NaN."""
-        values = self._guard(self._get_real, vrs)
-        return values if values is not None else [math.nan] * len(vrs)
+        try:
+            key = tuple(vrs)
+            read = self._readers.get(key)
+            if read is None:
+                return self._get_checked(key)
+            return list(read(self))
+        except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
+            self._refuse(f"internal error in get_real: {_describe(exc)}")
+            return [math.nan] * len(vrs)
 
-    def _get_real(self, vrs: list[int]) -> list[float]:
+    def _get_checked(self, vrs: tuple[int, ...]) -> list[float]:
+        """Read a reference list not read before: keep its reader when every one is known."""
+        entries = [self._by_ref.get(vr) for vr in vrs]
+        if None not in entries:
+            if len(self._readers) >= _READERS_KEPT:
+                self._readers.clear()
+            read = self._readers[vrs] = _values_getter([entry[0] for entry in entries])
+            return list(read(self))
         values = []
-        for vr in vrs:
-            entry = self._by_ref.get(vr)
+        for vr, entry in zip(vrs, entries):
             if entry is None:
                 self._log_error(f"getReal: unknown value reference {vr}")
                 values.append(math.nan)
@@ -265,7 +346,8 @@ class TableSlave(Fmi2Slave):
             self._log_error("setFMUstate: the state does not belong to this model")
             return
         self._assign_values(state["values"])
-        self._phase, self._refusal, self._time = state["phase"], state["refusal"], state["time"]
+        self._enter_phase(state["phase"])
+        self._refusal, self._time = state["refusal"], state["time"]
         if self._running():
             self._start()  # rebuilds the model from the restored parameters ...
             self._assign_values(state["values"])  # ... and its outputs are the saved ones

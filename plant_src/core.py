@@ -54,6 +54,16 @@ _BISECTIONS = 60  # most root-finding iterations per event
 _ROOT_TOL = 1e-13  # s: width of the bracket around an event time
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
 
+# Rows of the step matrix (:meth:`PlantIntegrator._step_matrix`), each applied to ``z``; a
+# block for joints I, II starts at each offset.  Rows 0-8 are ``z`` at the end of the step.
+_RATE_0 = 9  # omega' at the start
+_TORQUE_END = 11  # torque at the end
+_TORQUE_RATE_0 = 13  # torque' at the start
+_RATE_END = 15  # omega' at the end
+_TORQUE_RATE_END = 17  # torque' at the end
+_TORQUE_0 = 19  # torque at the start
+_OMEGA_0 = 21  # omega at the start
+
 
 @dataclass(frozen=True)
 class PlantModel:
@@ -139,9 +149,12 @@ class PlantIntegrator:
     Coulomb friction (``f = 0``) always counts as sliding with zero friction, which leaves
     the linear system of eq. (10).
 
-    One matrix per (stuck pattern, step size), cached, gives in a single product the state
-    at the end of the step and the guard values and slopes at both ends; only a step in
-    which a guard crosses zero, or comes within reach of zero, pays for event location.
+    One matrix per (stuck pattern, step size), cached, gives in a single product ``z`` at
+    the end of the step and the guard values and slopes at both ends; only a step in which
+    a guard crosses zero, or comes within reach of zero, pays for event location.  The
+    common step is that one product: the new ``z`` is its first rows, and the decisions are
+    made on its values as plain floats (numpy is slow on single elements), with the state
+    kept as plain floats too (:meth:`state_list`).
     """
 
     def __init__(self, model: PlantModel) -> None:
@@ -150,11 +163,13 @@ class PlantIntegrator:
         self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
         self._cached_step = 0.0
         self._scan_cache: dict[tuple[bool, bool, float], np.ndarray] = {}
+        self._friction = model.friction
         self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
         ab = np.hstack([model.a, model.b])
         self._ab = ab
         self._torque_z = np.hstack([model.torque, np.array([[0, 0, 0, 0], [0, 1.0, 0, 0]])])
         self.z = np.zeros(9)
+        self._x = [0.0] * 5  # z[:5] as plain floats, kept equal to it
         self.modes = [0, 0]
         self.reset()
 
@@ -166,6 +181,7 @@ class PlantIntegrator:
     def reset(self) -> None:
         """Return to rest: zero state, every joint with friction stuck."""
         self.z = np.zeros(9)
+        self._x = [0.0] * 5
         self.modes = [0 if f > 0 else 1 for f in self.model.friction]
 
     def state_list(self) -> list[float]:
@@ -175,12 +191,17 @@ class PlantIntegrator:
         inputs (a moving joint slides its way; a joint at rest sticks unless the torque on it
         exceeds its friction).
         """
-        return [float(v) for v in self.z[:5]]
+        return list(self._x)
 
     def load_state(self, values: list[float]) -> None:
         """Restore a state produced by :meth:`state_list`."""
         self.z = np.zeros(9)
         self.z[:5] = values[:5]
+        self._sync_x()
+
+    def _sync_x(self) -> None:
+        """Copy ``z[:5]``, changed in place, to the plain floats of the state."""
+        self._x = self.z[:5].tolist()
 
     # --- stepping ----------------------------------------------------------------------
     def step(self, e_a: float, tau_d2: float, h: float) -> None:
@@ -188,41 +209,39 @@ class PlantIntegrator:
         t_left = h
         for _ in range(_MAX_EVENTS_PER_STEP):
             self._resolve_modes(e_a, tau_d2)
-            q = self._step_matrix(t_left, cache=(t_left == h))
-            r = (q @ self.z).tolist()
-            if not self._needs_event_search(r, t_left):
-                self.z[:5] = r[:5]
-                return
-            t_event = self._first_event(t_left)
-            if t_event is None:
-                self.z[:5] = r[:5]
+            end = self._step_matrix(t_left, cache=(t_left == h)).dot(self.z)
+            r = end.tolist()
+            t_event = self._first_event(t_left) if self._needs_event_search(r, t_left) else None
+            if t_event is None:  # no mode change: the product holds the end of the step
+                self.z, self._x = end[:9], r[:5]
                 return
             self.z[:5] = self._propagate(t_event)
             self._snap_stopped_joints()
+            self._sync_x()
             t_left -= t_event
             if t_left <= 0.0:
                 return
         self._resolve_modes(e_a, tau_d2)
         self.z[:5] = self._propagate(t_left)
+        self._sync_x()
 
     def _resolve_modes(self, e_a: float, tau_d2: float) -> None:
         """Set the inputs into ``z`` and decide which joints stick and which slide (and which way)."""
-        z = self.z
-        z[5] = e_a
-        z[6] = tau_d2
+        z, x, modes = self.z, self._x, self.modes
         torques = None
         for j in self._frictional:
-            omega = z[_OMEGA[j]]
+            omega = x[_OMEGA[j]]
             if omega != 0.0:
-                self.modes[j] = 1 if omega > 0.0 else -1
+                modes[j] = 1 if omega > 0.0 else -1
                 continue
             if torques is None:
+                z[5] = e_a
+                z[6] = tau_d2
                 torques = (self._torque_z @ z).tolist()
-            f = self.model.friction[j]
-            self.modes[j] = 0 if abs(torques[j]) <= f else (1 if torques[j] > 0.0 else -1)
-        f1, f2 = self.model.friction
-        z[7] = -f1 * self.modes[0]
-        z[8] = -f2 * self.modes[1]
+            f = self._friction[j]
+            modes[j] = 0 if abs(torques[j]) <= f else (1 if torques[j] > 0.0 else -1)
+        f1, f2 = self._friction
+        z[5:] = (e_a, tau_d2, -f1 * modes[0], -f2 * modes[1])  # one numpy call for the four
 
     def _snap_stopped_joints(self) -> None:
         """Set the speed of a sliding joint that just reached (or crossed) zero exactly to 0."""
@@ -237,30 +256,39 @@ class PlantIntegrator:
         ``r`` holds the rows of :meth:`_step_matrix` applied to ``z``.  A guard is the speed
         (times its direction) of a sliding joint, or ``f - |torque|`` of a stuck one; it is
         within reach when its smaller end value is below its largest end slope times ``t``.
+        Written with comparisons, not ``abs``/``min``/``max`` calls (it runs at every step):
+        ``-v if v < 0.0 else v`` differs from ``abs(v)`` only in the sign of a zero, which
+        no comparison here sees.
         """
         for j in self._frictional:
             m = self.modes[j]
             if m == 0:
-                f = self.model.friction[j]
-                g0, g1 = f - abs(r[15 + j]), f - abs(r[7 + j])
-                slope = max(abs(r[9 + j]), abs(r[13 + j]))
+                f = self._friction[j]
+                a, b = r[_TORQUE_0 + j], r[_TORQUE_END + j]
+                g0 = f - (-a if a < 0.0 else a)
+                g1 = f - (-b if b < 0.0 else b)
                 if g1 < 0.0 or g0 < 0.0:
                     return True
+                a, b = r[_TORQUE_RATE_0 + j], r[_TORQUE_RATE_END + j]
             else:
-                k = _OMEGA[j]
-                g0, g1 = m * r[17 + j], m * r[k]
-                slope = max(abs(r[5 + j]), abs(r[11 + j]))
+                g0, g1 = m * r[_OMEGA_0 + j], m * r[_OMEGA[j]]
                 if g1 <= 0.0:
                     return True
-            if (min(g1, g0)) < slope * t:
+                a, b = r[_RATE_0 + j], r[_RATE_END + j]
+            a = -a if a < 0.0 else a
+            b = -b if b < 0.0 else b
+            slope = b if b > a else a  # max(|a|, |b|)  # noqa: FURB136
+            if (g0 if g0 < g1 else g1) < slope * t:  # min(g1, g0) < ...  # noqa: FURB136
                 return True
         return False
 
     def _step_matrix(self, t: float, cache: bool) -> np.ndarray:
-        """Rows: x(t) (5), omega' at 0 (2), torque at t (2), torque' at 0 (2),
-        omega' at t (2), torque' at t (2), torque at 0 (2), omega at 0 (2); linear in ``z``."""
-        if cache and abs(t - self._cached_step) <= _SAME_STEP * self._cached_step:
-            t = self._cached_step  # a master's time arithmetic jitters h by an ulp or so
+        """Rows: z(t) (9: x(t), then the held inputs), omega' at 0 (2), torque at t (2),
+        torque' at 0 (2), omega' at t (2), torque' at t (2), torque at 0 (2), omega at 0 (2);
+        linear in ``z`` (the offsets are the module's ``_RATE_0`` ... ``_OMEGA_0``)."""
+        cached = self._cached_step
+        if cache and t != cached and abs(t - cached) <= _SAME_STEP * cached:
+            t = cached  # a master's time arithmetic jitters h by an ulp or so
         key = (self.modes[0] == 0, self.modes[1] == 0, t)
         q = self._cache.get(key) if cache else None
         if q is None:
@@ -269,7 +297,7 @@ class PlantIntegrator:
             omega_rate = ab_mode[list(_OMEGA), :]
             torque_rate = self._torque_z[:, :5] @ ab_mode
             q = np.vstack([
-                pg, omega_rate, self._torque_z @ z_end, torque_rate,
+                z_end, omega_rate, self._torque_z @ z_end, torque_rate,
                 omega_rate @ z_end, torque_rate @ z_end, self._torque_z,
                 np.eye(9)[list(_OMEGA), :],
             ])

@@ -36,7 +36,7 @@ class FlexibleJointPlant(TableSlave):
         self._store_outputs()
 
     def _store_outputs(self) -> None:
-        self.theta1, self.omega1, self.theta2, self.omega2, self.i_d = self._plant.z[:5].tolist()
+        self.theta1, self.omega1, self.theta2, self.omega2, self.i_d = self._plant.state_list()
 
     def _internal_state(self) -> list[float]:
         return self._plant.state_list()
