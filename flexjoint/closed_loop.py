@@ -16,12 +16,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 if __package__ == "flexjoint":  # the repository
-    from controller_src.fuzzy_pid import fuzzy_pid_step
-    from controller_src.pid import PidState, pid_step
+    from controller_src.fuzzy_pid import FuzzyPidLaw
+    from controller_src.pid import PidLaw, PidState
     from plant_src.core import PlantIntegrator, build_model
 else:  # inside an FMU bundle: this module sits beside plant_src/ and controller_src/
-    from .controller_src.fuzzy_pid import fuzzy_pid_step
-    from .controller_src.pid import PidState, pid_step
+    from .controller_src.fuzzy_pid import FuzzyPidLaw
+    from .controller_src.pid import PidLaw, PidState
     from .plant_src.core import PlantIntegrator, build_model
 
 __all__ = ["CONTROLLERS", "ClosedLoop", "LoopStep"]
@@ -62,7 +62,7 @@ class ClosedLoop:
             raise ValueError(f"unknown controller {self.controller!r} (known: {CONTROLLERS})")
         self.plant = PlantIntegrator(build_model(self.plant_params))
         self.state = PidState()
-        self._params = dict(self.controller_params)
+        self._law = _bind_law(self.controller, self.controller_params)
 
     def retune(self, controller_params: Mapping[str, float]) -> None:
         """Use new controller parameters from the next step on; the states stay.
@@ -73,7 +73,7 @@ class ClosedLoop:
             The controller's parameters, named as in the FMU.
         """
         self.controller_params = controller_params
-        self._params = dict(controller_params)
+        self._law = _bind_law(self.controller, controller_params)
 
     def reset(self) -> None:
         """Back to rest: plant at rest, controller state cleared."""
@@ -86,20 +86,18 @@ class ClosedLoop:
 
         ``measured_omega2`` replaces the plant's speed seen by the controller (noise).
         """
-        z = self.plant.z
-        omega1, omega2 = float(z[1]), float(z[3])
+        _, omega1, _, omega2, _ = self.plant.state_list()
         seen = omega2 if measured_omega2 is None else measured_omega2
-        p = self._params
-        common = {"omega_ref": omega_ref, "omega2": seen, "omega1": omega1, "h": h,
-                  "k_sync": p["k_sync"], "u_max": p["u_max"], "tau_de": p["tau_de"]}
-        if self.controller == "FuzzyPID":
-            out = fuzzy_pid_step(self.state, Kp0=p["Kp0"], Ki0=p["Ki0"], Kd0=p["Kd0"],
-                                 q_e=p["q_e"], q_de=p["q_de"], s_Kp=p["s_Kp"],
-                                 s_Ki=p["s_Ki"], s_Kd=p["s_Kd"], **common)
-            gains = tuple(out.gains)
-        else:
-            out = pid_step(self.state, Kp=p["Kp0"], Ki=p["Ki0"], Kd=p["Kd0"], **common)
-            gains = (0.0, 0.0, 0.0, p["Kp0"], p["Ki0"], p["Kd0"])
-        self.state = out.state
-        self.plant.step(out.u, tau_d2, h)
-        return LoopStep(out.u, gains)
+        e_a, _, _, gains, self.state = self._law.step(self.state, omega_ref, seen, omega1, h)
+        self.plant.step(e_a, tau_d2, h)
+        return LoopStep(e_a, gains)
+
+
+def _bind_law(controller: str, params: Mapping[str, float]) -> PidLaw | FuzzyPidLaw:
+    """The controller's law with its parameters bound (named as in the FMU)."""
+    common = {"k_sync": params["k_sync"], "u_max": params["u_max"], "tau_de": params["tau_de"]}
+    if controller == "FuzzyPID":
+        return FuzzyPidLaw(Kp0=params["Kp0"], Ki0=params["Ki0"], Kd0=params["Kd0"],
+                           q_e=params["q_e"], q_de=params["q_de"], s_Kp=params["s_Kp"],
+                           s_Ki=params["s_Ki"], s_Kd=params["s_Kd"], **common)
+    return PidLaw(Kp=params["Kp0"], Ki=params["Ki0"], Kd=params["Kd0"], **common)

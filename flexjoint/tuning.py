@@ -266,8 +266,7 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
     e_a, gains = 0.0, (0.0,) * 6
     rows = []
     for k in range(steps + 1):
-        z = loop.plant.z
-        omega1, omega2 = float(z[1]), float(z[3])
+        _, omega1, _, omega2, _ = loop.plant.state_list()
         if k < steps:
             seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
             out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
