@@ -26,6 +26,7 @@ from passthrough import build_passthrough
 
 from flexjoint.build import specs
 from flexjoint.master import Experiment, Master
+from flexjoint.process_exit import run_then_exit
 from flexjoint.runner import experiment_for, prepare
 
 REPEATS = 7
@@ -102,4 +103,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

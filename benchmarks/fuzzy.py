@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 fuzzy = importlib.import_module("controller_src.fuzzy")  # after the repo root is on sys.path
+run_then_exit = importlib.import_module("flexjoint.process_exit").run_then_exit
 
 N_INPUTS = 1000
 SEED = 20240517
@@ -173,4 +174,4 @@ def print_fmu_report(fuzzy_cost: float, trivial_cost: float) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_then_exit(main)

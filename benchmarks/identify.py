@@ -24,6 +24,7 @@ from flexjoint.experiment import ExperimentSpec, synthetic_record
 from flexjoint.id_data import record_from_arrays
 from flexjoint.identification import identify
 from flexjoint.identify_command import EXPECTED_SIMULATIONS, progress_callback
+from flexjoint.process_exit import run_then_exit
 from flexjoint.progress import Progress
 
 TARGET = 20.0
@@ -54,4 +55,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

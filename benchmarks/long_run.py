@@ -23,6 +23,7 @@ sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import build_fmu, specs
 from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.process_exit import run_then_exit
 
 H = 0.005
 SETPOINT = 34.906585  # rad/s, the paper's 2000 deg/s
@@ -120,4 +121,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

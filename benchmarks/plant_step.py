@@ -22,6 +22,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 from passthrough import build_passthrough, fmu_step_cost
 
 from flexjoint.build import build_fmu, specs
+from flexjoint.process_exit import run_then_exit
 from plant_src.core import PlantIntegrator, build_model
 
 STEPS = 2000
@@ -55,4 +56,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

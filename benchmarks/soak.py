@@ -23,6 +23,7 @@ sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import SPEC_FACTORIES, build_fmu, specs
 from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.process_exit import run_then_exit
 
 WARMUP = 20
 STEPS = 100
@@ -159,4 +160,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import FMU_DIR
+from flexjoint.process_exit import run_then_exit
 from flexjoint.runner import prepare
 from flexjoint.sweep import evaluate_sample, make_plan, nominal_value, parse_vary, sample_table
 from flexjoint.sweep_exec import LocalPool
@@ -111,4 +112,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_then_exit(main)

@@ -10,8 +10,10 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from .errors import UserError
+from .process_exit import run_then_exit
 
 __all__ = ["build_parser", "main"]
 
@@ -130,5 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run() -> NoReturn:
+    """The ``flexjoint`` command: :func:`main` on ``sys.argv``, ended by :func:`.process_exit.exit_now`."""
+    run_then_exit(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

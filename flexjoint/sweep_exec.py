@@ -25,6 +25,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from .errors import UserError
+from .process_exit import exit_now
 from .sweep import SampleResult, SweepPlan, evaluate_sample
 
 __all__ = ["MAX_DEATHS_PER_SAMPLE", "LocalPool", "run_in_process", "run_on_dask"]
@@ -140,14 +141,16 @@ def _worker_main(conn: Connection, plan: SweepPlan) -> None:
         try:
             index = conn.recv()
         except (EOFError, OSError):
-            return
+            break
         if index is None:
-            return
+            break
         result = evaluate_sample(plan, index)
         try:
             conn.send(result)
         except OSError:  # the parent has gone (Ctrl-C): nobody wants the result
-            return
+            break
+    conn.close()
+    exit_now(0)  # not the C exit handlers: pythonfmu's teardown may abort (process_exit)
 
 
 def _stop(worker: tuple) -> None:
