@@ -4,13 +4,15 @@ Prints, measured in the same run, for a sweep of ``scenarios/fig8_step.toml`` (i
 runs per sample) over K and J2 within +-30 %:
 
 * samples per second with 1 worker and with 2 workers (the pool of the default executor,
-  worker start-up included), and their ratio (target >= 1.7 on 2 cores);
+  worker start-up included), and their ratio (target >= 1.7 on 2 cores): the sweeps run in
+  interleaved rounds (1 worker, 2 workers, the ceiling below), so both see the same moments
+  of a shared machine, and the best round of each is taken;
 * the time per sample with 1 worker against one in-process run of the same sample on a
   warm master (the best of several), and the overhead (target <= 20 %);
 * the machine's own ceiling: a pure-Python loop in 1 and 2 processes (no FMU, no IPC), so the
   sweep's scaling can be read against what the cores give at all.
 
-Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10]``.
+Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10] [--rounds 3]``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from flexjoint.sweep import evaluate_sample, make_plan, nominal_value, parse_var
 from flexjoint.sweep_exec import LocalPool
 
 SINGLE_REPEATS = 7
+ROUNDS = 3
 
 
 def plan_for(samples: int, stop_time: float, fmu_dir: Path, folder: Path):
@@ -91,21 +94,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=200)
     parser.add_argument("--stop-time", type=float, default=10.0)
+    parser.add_argument("--rounds", type=int, default=ROUNDS,
+                        help=f"interleaved rounds of 1 and 2 workers (default {ROUNDS})")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         plan = plan_for(args.samples, args.stop_time, FMU_DIR, Path(folder))
         single = single_sample_seconds(plan)
-        one = pool_seconds(plan, 1)
-        two = pool_seconds(plan, 2)
-        ceiling = machine_scaling()
+        rounds = [(pool_seconds(plan, 1), pool_seconds(plan, 2), machine_scaling())
+                  for _ in range(args.rounds)]
+    print(f"sweep of fig8_step ({args.stop_time:g} s, 3 runs per sample), {args.samples} "
+          f"samples, K and J2 within +-30 %, {args.rounds} interleaved rounds")
+    for k, (one, two, ceiling) in enumerate(rounds, 1):
+        print(f"round {k}: 1 worker {one:6.2f} s, 2 workers {two:6.2f} s, ratio "
+              f"{one / two:.2f}; machine ceiling {ceiling:.2f}")
+    one = min(r[0] for r in rounds)
+    two = min(r[1] for r in rounds)
     rate_one, rate_two = args.samples / one, args.samples / two
     per_sample = one / args.samples
-    print(f"sweep of fig8_step ({args.stop_time:g} s, 3 runs per sample), {args.samples} "
-          "samples, K and J2 within +-30 %")
-    print(f"1 worker : {one:7.2f} s, {rate_one:6.2f} samples/s")
-    print(f"2 workers: {two:7.2f} s, {rate_two:6.2f} samples/s")
+    print(f"1 worker : {one:7.2f} s, {rate_one:6.2f} samples/s (the best round)")
+    print(f"2 workers: {two:7.2f} s, {rate_two:6.2f} samples/s (the best round)")
     print(f"ratio 2/1 workers: {rate_two / rate_one:.2f} (target >= 1.7)")
-    print(f"machine ceiling, pure-Python loop in 2/1 processes: {ceiling:.2f}")
+    print(f"machine ceiling, pure-Python loop in 2/1 processes: best "
+          f"{max(r[2] for r in rounds):.2f}")
     print(f"one sample in process, warm master: {single * 1e3:.1f} ms; per sample in the "
           f"1-worker sweep: {per_sample * 1e3:.1f} ms")
     print(f"per-sample overhead: {100 * (per_sample / single - 1):.1f} % (target <= 20 %)")
