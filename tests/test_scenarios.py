@@ -106,10 +106,6 @@ def test_fig9b_noise_keeps_the_speed_in_band(results) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="goal not met: with both controllers tuned on one "
-                   "budget the fuzzy PID's RMS deviation under noise is about 19 % above the "
-                   "PID's (README, Results); strict, so meeting it turns this into a failure "
-                   "to remove the mark")
 def test_fig9b_fuzzy_rms_deviation_no_worse_than_pid(results) -> None:
     runs = metrics(results, "fig9b_white_noise")
     assert runs["fuzzy_pid"]["rms_deviation_pct"] <= runs["pid"]["rms_deviation_pct"]
