@@ -5,19 +5,21 @@ runs per sample) over K and J2 within +-30 %:
 
 * samples per second with 1 worker and with 2 workers (the pool of the default executor,
   worker start-up included), and their ratio (target >= 1.7 on 2 cores): the sweeps run in
-  interleaved rounds (1 worker, 2 workers, the ceiling below), so both see the same moments
-  of a shared machine, and the best round of each is taken;
+  interleaved rounds (one sample in process, 1 worker, 2 workers, the ceiling below), so the
+  figures of a round see the same moments of a shared machine; each round's ratios are
+  printed, and their medians;
 * the time per sample with 1 worker against one in-process run of the same sample on a
   warm master (the best of several), and the overhead (target <= 20 %);
 * the machine's own ceiling: a pure-Python loop in 1 and 2 processes (no FMU, no IPC), so the
   sweep's scaling can be read against what the cores give at all.
 
-Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10] [--rounds 3]``.
+Run: ``python benchmarks/sweep.py [--samples 200] [--stop-time 10] [--rounds 5]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 import time
@@ -33,7 +35,7 @@ from flexjoint.sweep import evaluate_sample, make_plan, nominal_value, parse_var
 from flexjoint.sweep_exec import LocalPool
 
 SINGLE_REPEATS = 7
-ROUNDS = 3
+ROUNDS = 5
 
 
 def plan_for(samples: int, stop_time: float, fmu_dir: Path, folder: Path):
@@ -95,30 +97,29 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=200)
     parser.add_argument("--stop-time", type=float, default=10.0)
     parser.add_argument("--rounds", type=int, default=ROUNDS,
-                        help=f"interleaved rounds of 1 and 2 workers (default {ROUNDS})")
+                        help=f"interleaved rounds of every measurement (default {ROUNDS})")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         plan = plan_for(args.samples, args.stop_time, FMU_DIR, Path(folder))
-        single = single_sample_seconds(plan)
-        rounds = [(pool_seconds(plan, 1), pool_seconds(plan, 2), machine_scaling())
-                  for _ in range(args.rounds)]
+        rounds = [(single_sample_seconds(plan), pool_seconds(plan, 1), pool_seconds(plan, 2),
+                   machine_scaling()) for _ in range(args.rounds)]
     print(f"sweep of fig8_step ({args.stop_time:g} s, 3 runs per sample), {args.samples} "
           f"samples, K and J2 within +-30 %, {args.rounds} interleaved rounds")
-    for k, (one, two, ceiling) in enumerate(rounds, 1):
-        print(f"round {k}: 1 worker {one:6.2f} s, 2 workers {two:6.2f} s, ratio "
-              f"{one / two:.2f}; machine ceiling {ceiling:.2f}")
-    one = min(r[0] for r in rounds)
-    two = min(r[1] for r in rounds)
-    rate_one, rate_two = args.samples / one, args.samples / two
-    per_sample = one / args.samples
-    print(f"1 worker : {one:7.2f} s, {rate_one:6.2f} samples/s (the best round)")
-    print(f"2 workers: {two:7.2f} s, {rate_two:6.2f} samples/s (the best round)")
-    print(f"ratio 2/1 workers: {rate_two / rate_one:.2f} (target >= 1.7)")
-    print(f"machine ceiling, pure-Python loop in 2/1 processes: best "
-          f"{max(r[2] for r in rounds):.2f}")
-    print(f"one sample in process, warm master: {single * 1e3:.1f} ms; per sample in the "
-          f"1-worker sweep: {per_sample * 1e3:.1f} ms")
-    print(f"per-sample overhead: {100 * (per_sample / single - 1):.1f} % (target <= 20 %)")
+    scaling, overhead = [], []
+    for k, (single, one, two, ceiling) in enumerate(rounds, 1):
+        scaling.append(one / two)
+        overhead.append(100 * (one / args.samples / single - 1))
+        print(f"round {k}: one sample in process {single * 1e3:6.1f} ms; 1 worker {one:6.2f} s "
+              f"({args.samples / one:5.2f} samples/s, overhead {overhead[-1]:+5.1f} %); "
+              f"2 workers {two:6.2f} s ({args.samples / two:5.2f} samples/s); ratio "
+              f"{scaling[-1]:.2f}; machine ceiling {ceiling:.2f}")
+    print(f"ratio 2/1 workers, median of rounds: {statistics.median(scaling):.2f} "
+          f"(range {min(scaling):.2f}-{max(scaling):.2f}; target >= 1.7)")
+    print(f"machine ceiling, pure-Python loop in 2/1 processes, median: "
+          f"{statistics.median(r[3] for r in rounds):.2f}")
+    print(f"per-sample overhead of the 1-worker pool, median of rounds: "
+          f"{statistics.median(overhead):+.1f} % (range {min(overhead):+.1f} to "
+          f"{max(overhead):+.1f} %; target <= 20 %)")
 
 
 if __name__ == "__main__":

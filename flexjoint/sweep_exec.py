@@ -115,17 +115,26 @@ class LocalPool:
             self._give(new, pending, busy)
 
     def _start(self, plan: SweepPlan) -> tuple:
+        """Start a worker and send it the plan through its own pipe.
+
+        Not as an argument of the process: spawn writes its arguments into a pipe whose read
+        end the parent still holds, so a child that dies before reading them all (the plan
+        carries the FMUs, megabytes) would leave ``start()`` blocked for ever.  Sent on our
+        pipe, a dead child gives an error here, and the sentinel shows the death.
+        """
         parent, child = self._context.Pipe()
-        process = self._context.Process(target=_worker_main, args=(child, plan), daemon=True)
+        process = self._context.Process(target=_worker_main, args=(child,), daemon=True)
         process.start()
         child.close()
+        _send(parent, plan)
         return (process, parent)
 
     def _give(self, worker: tuple, pending: deque, busy: dict) -> None:
+        """Send the next pending index; a worker found dead keeps it, to be handed back."""
         if pending:
             index = pending.popleft()
             busy[worker] = index
-            worker[1].send(index)
+            _send(worker[1], index)
         else:
             busy[worker] = None
 
@@ -134,9 +143,22 @@ class LocalPool:
             self.on_started([process.pid for process, _ in workers])
 
 
-def _worker_main(conn: Connection, plan: SweepPlan) -> None:
-    """A pool worker: evaluate the indices it receives until the pipe closes."""
+def _send(conn: Connection, message: object) -> None:
+    """Send to a worker; if it has died, the sentinel tells :meth:`LocalPool._collect`."""
+    try:
+        conn.send(message)
+    except OSError:  # BrokenPipeError: the worker is gone
+        pass
+
+
+def _worker_main(conn: Connection) -> None:
+    """A pool worker: receive the plan, then evaluate the indices it receives until the
+    pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        plan: SweepPlan = conn.recv()
+    except (EOFError, OSError):
+        exit_now(0)
     while True:
         try:
             index = conn.recv()

@@ -278,3 +278,38 @@ def _marked_processes(mark: str) -> list[int]:
         except OSError:
             continue
     return found
+
+
+UNGUARDED_SCRIPT = """
+import sys
+from flexjoint.errors import UserError
+from flexjoint.runner import prepare
+from flexjoint.sweep import make_plan, nominal_value, parse_vary, sample_table
+from flexjoint.sweep_exec import LocalPool
+# no `if __name__ == "__main__"`: each spawned worker re-runs this file and dies in
+# its bootstrap (multiprocessing refuses to start processes there)
+[(scenario, infos)] = prepare([sys.argv[1]], sys.argv[2])
+variation = parse_vary("plant.K=0.7:1.3")
+values = sample_table([variation], [nominal_value(scenario, infos, variation.name)], 2, seed=1)
+plan = make_plan(scenario, infos, [variation.name], values)
+try:
+    LocalPool(1).run(plan)
+except UserError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_workers_dying_at_start_up_stop_the_sweep_instead_of_hanging(fmu_dir: Path,
+                                                                     tmp_path: Path) -> None:
+    """A worker that dies before it has read the plan (megabytes: the FMUs) must not block
+    the parent: two such deaths stop the sweep with a message naming the sample."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED_SCRIPT)
+    scenario = short_scenario(tmp_path)
+    done = subprocess.run([sys.executable, str(script), str(scenario), str(fmu_dir)],
+                          capture_output=True, text=True, timeout=120, check=False,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert "refused: sample 0 killed 2 worker processes" in done.stdout, done.stderr[-2000:]
