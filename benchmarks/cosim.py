@@ -29,7 +29,7 @@ from flexjoint.master import Experiment, Master
 from flexjoint.process_exit import run_then_exit
 from flexjoint.runner import experiment_for, prepare
 
-REPEATS = 7
+REPEATS = 15
 ROLES = {instance: tuple(tuple(row[0] for row in specs()[model].variables if row[1] == kind)
                          for kind in ("input", "output"))
          for instance, model in (("controller", "FuzzyPID"), ("plant", "FlexibleJointPlant"))}
