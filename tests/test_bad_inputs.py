@@ -532,6 +532,16 @@ def fmu_loop_step_too_long(i: FmuInstance, fmu: ExtractedFmu) -> None:
     i.do_step(0.005)
 
 
+def fmu_plant_step_too_long(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.set({"e_a": 22.0})
+    _discard(lambda: i.slave.doStep(0.0, 1e300))
+    assert_logged(i, "doStep refused: communication step 1e+300 s is longer than 100000 s, "
+                  "beyond which the exact step loses accuracy; split it into shorter steps")
+    i.do_step(1e5)  # the longest step taken: the steady state of 22 V
+    assert i.get(["omega2"])[0] == pytest.approx(47.3127, rel=1e-5)
+
+
 def assert_logged(i: FmuInstance, text: str) -> None:
     """The instance logged ``text`` with status Error, naming model and instance; clear the log."""
     model = i.fmu.model_description.modelName
@@ -558,6 +568,7 @@ FMU_CASES: dict[str, tuple[str, Callable[[FmuInstance, ExtractedFmu], None]]] = 
     "fmu-start-time-not-finite": ("FlexibleJointPlant", fmu_start_time_not_finite),
     "fmu-loop-step-not-a-multiple": ("FlexibleJointLoop", fmu_loop_step_not_a_multiple),
     "fmu-loop-step-too-long": ("FlexibleJointLoop", fmu_loop_step_too_long),
+    "fmu-plant-step-too-long": ("FlexibleJointPlant", fmu_plant_step_too_long),
 }
 
 
