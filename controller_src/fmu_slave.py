@@ -32,7 +32,8 @@ class _ControllerSlave(TableSlave):
         self.Kp, self.Ki, self.Kd = self.Kp0, self.Ki0, self.Kd0
 
     def _bind_law(self) -> PidLaw | FuzzyPidLaw:
-        """The control law with the current parameters (they are valid)."""
+        """The control law with the current parameters (valid ones make a useful law; with
+        impossible ones the shell refuses every step before the law is used)."""
         raise NotImplementedError
 
     def _store_gains(self, gains: tuple[float, ...]) -> None:

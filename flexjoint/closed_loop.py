@@ -56,6 +56,7 @@ class ClosedLoop:
     plant_params: Mapping[str, float] = field(default_factory=dict)
     plant: PlantIntegrator = field(init=False)
     state: PidState = field(init=False)
+    _law: PidLaw | FuzzyPidLaw = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:

@@ -20,16 +20,40 @@ from __future__ import annotations
 import atexit
 import os
 import sys
+import threading
 import traceback
 from collections.abc import Callable
 from typing import NoReturn
 
-__all__ = ["exit_now", "run_then_exit"]
+__all__ = ["exit_at_interpreter_exit", "exit_now", "run_then_exit"]
 
 
 def exit_now(status: int) -> NoReturn:
-    """Run Python's exit callbacks, flush stdout and stderr, and end with ``status``."""
+    """Wait for the other non-daemon threads, run Python's exit callbacks, flush stdout and
+    stderr, and end with ``status`` (as the interpreter would, less the C exit handlers)."""
+    for thread in threading.enumerate():
+        if thread is not threading.current_thread() and not thread.daemon:
+            thread.join()
     atexit._run_exitfuncs()
+    _flush_and_exit(status)
+
+
+def exit_at_interpreter_exit(status: Callable[[], int | None]) -> None:
+    """End the process with ``status()`` once the interpreter's own exit has run this far.
+
+    For a host that cannot end itself (the test session, ended by pytest's own code):
+    registered early, the callback runs after the ``atexit`` callbacks registered later, and
+    by then Python has joined its threads.  ``None`` from ``status`` leaves the normal exit.
+    """
+    def end() -> None:
+        code = status()
+        if code is not None:
+            _flush_and_exit(code)
+
+    atexit.register(end)
+
+
+def _flush_and_exit(status: int) -> NoReturn:
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -38,27 +62,31 @@ def exit_now(status: int) -> NoReturn:
     os._exit(status)
 
 
-def run_then_exit(main: Callable[[], int | None]) -> NoReturn:
+def run_then_exit(main: Callable[[], object]) -> NoReturn:
     """Call ``main`` and end the process with its status through :func:`exit_now`.
 
-    ``None`` is status 0; ``SystemExit`` gives its code as ``sys.exit`` would (a message is
-    printed to stderr with status 1); any other exception prints its traceback, status 1.
+    The status is what ``sys.exit`` would make of ``main``'s return value or of the code of
+    a ``SystemExit`` it raises (``None`` is 0, another non-integer is printed to stderr and
+    is 1); ``KeyboardInterrupt`` is 130, as a shell reports an interrupted command; any other
+    exception prints its traceback and is 1.
     """
     try:
-        status = main()
+        status = _system_exit_status(main())
     except SystemExit as exc:
         status = _system_exit_status(exc.code)
+    except KeyboardInterrupt:
+        status = 130
     except BaseException:  # noqa: BLE001 - reported as the interpreter would, then status 1
         traceback.print_exc()
         status = 1
-    exit_now(0 if status is None else status)
+    exit_now(status)
 
 
 def _system_exit_status(code: object) -> int:
     """The exit status ``sys.exit(code)`` gives, printing a non-integer code as it does."""
     if code is None:
         return 0
-    if isinstance(code, int):
-        return code
+    if isinstance(code, int) and not isinstance(code, bool):
+        return code & 0xFF
     print(code, file=sys.stderr)
     return 1

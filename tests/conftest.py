@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
 
 from flexjoint.build import build_fmu, specs
-from flexjoint.process_exit import exit_now
+from flexjoint.process_exit import exit_at_interpreter_exit
 
 
 @pytest.fixture(scope="session")
@@ -25,20 +26,24 @@ def plant_fmu(fmu_dir: Path) -> Path:
     return fmu_dir / "FlexibleJointPlant.fmu"
 
 
-_SESSION: list[pytest.Session] = []
+
+_STATUS: list[int] = []
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """When this process is the ``pytest`` command, end it without pythonfmu's faulty native
+    teardown (:mod:`flexjoint.process_exit`): it hosted the FMUs, and its C exit handlers
+    could abort it after every test passed.  Not when pytest runs inside another program."""
+    if _is_the_pytest_command():
+        exit_at_interpreter_exit(lambda: _STATUS[-1] if _STATUS else None)
 
 
 def pytest_sessionfinish(session: pytest.Session) -> None:
-    """Keep the session, whose exit status :func:`pytest_unconfigure` ends the process with."""
-    _SESSION.append(session)
+    """Keep the session's exit status for the end of the process."""
+    _STATUS.append(int(session.exitstatus))
 
 
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config: pytest.Config) -> None:
-    """End the test process without pythonfmu's faulty native teardown (process_exit).
-
-    This process hosted the FMUs; its C exit handlers could abort it after every test passed.
-    The last hook: the reports are written by now.
-    """
-    if _SESSION and not hasattr(config, "workerinput"):
-        exit_now(int(_SESSION[-1].exitstatus))
+def _is_the_pytest_command() -> bool:
+    program = Path(sys.argv[0])
+    return program.name in ("pytest", "py.test") or (
+        program.name == "__main__.py" and program.parent.name == "pytest")

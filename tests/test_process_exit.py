@@ -38,7 +38,10 @@ run_then_exit(main)
     ("raise SystemExit('bad input')", 1, "bad input"),
     ("raise SystemExit(2)", 2, "atexit ran"),
     ("raise RuntimeError('boom')", 1, "RuntimeError: boom"),
-], ids=["status", "none-is-0", "exit-message", "exit-code", "exception"])
+    ("raise KeyboardInterrupt", 130, "atexit ran"),
+    ("return 'not a number'", 1, "not a number"),
+], ids=["status", "none-is-0", "exit-message", "exit-code", "exception", "interrupt",
+        "non-integer"])
 def test_run_then_exit_keeps_status_output_and_atexit(body: str, status: int,
                                                       stderr_has: str) -> None:
     """The status of main, SystemExit or an exception as Python would give it; Python's exit

@@ -302,7 +302,7 @@ except UserError as exc:
 def test_workers_dying_at_start_up_stop_the_sweep_instead_of_hanging(fmu_dir: Path,
                                                                      tmp_path: Path) -> None:
     """A worker that dies before it has read the plan (megabytes: the FMUs) must not block
-    the parent: two such deaths stop the sweep with a message naming the sample."""
+    the parent: two such deaths stop the sweep with a message naming the cause."""
     import subprocess
     import sys
 
@@ -312,4 +312,4 @@ def test_workers_dying_at_start_up_stop_the_sweep_instead_of_hanging(fmu_dir: Pa
     done = subprocess.run([sys.executable, str(script), str(scenario), str(fmu_dir)],
                           capture_output=True, text=True, timeout=120, check=False,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert "refused: sample 0 killed 2 worker processes" in done.stdout, done.stderr[-2000:]
+    assert "refused: 2 worker processes died while starting" in done.stdout, done.stderr[-2000:]
