@@ -77,8 +77,7 @@ class PID(_ControllerSlave):
         return validate_parameters(self.parameter_values())
 
     def _bind_law(self) -> PidLaw:
-        return PidLaw(Kp=self.Kp0, Ki=self.Ki0, Kd=self.Kd0, k_sync=self.k_sync,
-                      u_max=self.u_max, tau_de=self.tau_de)
+        return PidLaw.from_parameters(self.parameter_values())
 
 
 class FuzzyPID(_ControllerSlave):
@@ -96,7 +95,7 @@ class FuzzyPID(_ControllerSlave):
         return validate_fuzzy_pid_parameters(self.parameter_values())
 
     def _bind_law(self) -> FuzzyPidLaw:
-        return FuzzyPidLaw(**self.parameter_values())
+        return FuzzyPidLaw.from_parameters(self.parameter_values())
 
     def _store_gains(self, gains: tuple[float, ...]) -> None:
         self.dKp, self.dKi, self.dKd, self.Kp, self.Ki, self.Kd = gains

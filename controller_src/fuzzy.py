@@ -224,9 +224,10 @@ def _memberships(v: float, k: int) -> tuple[tuple[float, int], ...]:
     )
 
 
-def _column_sets(k: int) -> tuple[int, int, int, int]:
-    """The set indices :func:`_memberships` gives for ``floor(v) = k``, in its order."""
-    return (0, k + 3 if -2 <= k <= 2 else _ABSENT, k + 4 if -3 <= k <= 1 else _ABSENT, 6)
+def _column_sets(k: int) -> tuple[int, ...]:
+    """The set indices :func:`_memberships` gives for ``floor(v) = k``, in its order (they
+    depend on ``k`` only)."""
+    return tuple(index for _, index in _memberships(float(k), k))
 
 
 def _parse_row(tokens: list[str], label: str, where: str) -> tuple[Cell, ...]:

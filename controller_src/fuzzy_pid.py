@@ -72,6 +72,11 @@ class FuzzyPidStep(NamedTuple):
     """The state for the next step."""
 
 
+_LAW_PARAMETERS = ("Kp0", "Ki0", "Kd0", "q_e", "q_de", "s_Kp", "s_Ki", "s_Kd", "k_sync", "u_max",
+                   "tau_de")
+"""The parameters of :class:`FuzzyPidLaw`, named as in the FMU."""
+
+
 class FuzzyPidLaw:
     """The fuzzy PID with its parameters bound: the gain schedule, then the PID law.
 
@@ -98,6 +103,12 @@ class FuzzyPidLaw:
         self.q_e, self.q_de = q_e, q_de
         self.s_kp, self.s_ki, self.s_kd = s_Kp, s_Ki, s_Kd
         self.k_sync, self.u_max, self.tau_de = k_sync, u_max, tau_de
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, float]) -> FuzzyPidLaw:
+        """The law from parameters named as in the FMU (``Kp0`` ... ``s_Kd``, ``k_sync``,
+        ``u_max``, ``tau_de``; other names are not read)."""
+        return cls(**{name: params[name] for name in _LAW_PARAMETERS})
 
     def gains(self, d: float, dd: float) -> Gains:
         """The gain schedule of eqs. (15)-(17) for deviation ``d`` and rate ``dd``.

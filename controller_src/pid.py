@@ -272,6 +272,13 @@ class PidLaw:
         self.k_sync, self.u_max, self.tau_de = k_sync, u_max, tau_de
         self._gains: Gains = (0.0, 0.0, 0.0, Kp, Ki, Kd)
 
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, float]) -> PidLaw:
+        """The law from parameters named as in the FMUs (``Kp0``, ``Ki0``, ``Kd0``,
+        ``k_sync``, ``u_max``, ``tau_de``; other names are not read)."""
+        return cls(Kp=params["Kp0"], Ki=params["Ki0"], Kd=params["Kd0"],
+                   k_sync=params["k_sync"], u_max=params["u_max"], tau_de=params["tau_de"])
+
     def step(self, state: PidState, omega_ref: float, omega2: float, omega1: float, h: float
              ) -> LawStep:
         """One step from ``state``; the gains are the fixed ones (no increments)."""

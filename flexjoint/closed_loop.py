@@ -96,9 +96,5 @@ class ClosedLoop:
 
 def _bind_law(controller: str, params: Mapping[str, float]) -> PidLaw | FuzzyPidLaw:
     """The controller's law with its parameters bound (named as in the FMU)."""
-    common = {"k_sync": params["k_sync"], "u_max": params["u_max"], "tau_de": params["tau_de"]}
-    if controller == "FuzzyPID":
-        return FuzzyPidLaw(Kp0=params["Kp0"], Ki0=params["Ki0"], Kd0=params["Kd0"],
-                           q_e=params["q_e"], q_de=params["q_de"], s_Kp=params["s_Kp"],
-                           s_Ki=params["s_Ki"], s_Kd=params["s_Kd"], **common)
-    return PidLaw(Kp=params["Kp0"], Ki=params["Ki0"], Kd=params["Kd0"], **common)
+    law = FuzzyPidLaw if controller == "FuzzyPID" else PidLaw
+    return law.from_parameters(params)
