@@ -25,9 +25,9 @@ sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 from passthrough import build_passthrough
 
 from flexjoint.build import specs
-from flexjoint.master import Experiment, Master
+from flexjoint.cosim.master import Experiment, Master
 from flexjoint.process_exit import run_then_exit
-from flexjoint.runner import experiment_for, prepare
+from flexjoint.scenarios.runner import experiment_for, prepare
 
 REPEATS = 15
 ROLES = {instance: tuple(tuple(row[0] for row in specs()[model].variables if row[1] == kind)

@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from flexjoint.build import build_fmu, specs
-from flexjoint.experiment import ExperimentSpec, synthetic_record
-from flexjoint.id_data import record_from_arrays
-from flexjoint.identification import identify
-from flexjoint.identify_command import EXPECTED_SIMULATIONS, progress_callback
+from flexjoint.cli.identify import EXPECTED_SIMULATIONS, progress_callback
+from flexjoint.identification.fit import identify
+from flexjoint.identification.records import record_from_arrays
+from flexjoint.identification.rig_test import ExperimentSpec, synthetic_record
 from flexjoint.process_exit import run_then_exit
 from flexjoint.progress import Progress
 

@@ -49,7 +49,7 @@ def fmu_step_cost(path: Path, inputs: dict[str, float], outputs: list[str], h: f
     """
     import timeit
 
-    from flexjoint.fmi_host import ExtractedFmu
+    from flexjoint.cosim.fmi_host import ExtractedFmu
 
     with ExtractedFmu(path) as fmu:
         best = float("inf")

@@ -19,11 +19,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 
+from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 from passthrough import build_passthrough, fmu_step_cost
 
 from flexjoint.build import build_fmu, specs
 from flexjoint.process_exit import run_then_exit
-from plant_src.core import PlantIntegrator, build_model
 
 STEPS = 2000
 REPEATS = 5

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import SPEC_FACTORIES, build_fmu, specs
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cosim.fmi_host import ExtractedFmu
 from flexjoint.process_exit import run_then_exit
 
 WARMUP = 20

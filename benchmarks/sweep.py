@@ -30,9 +30,15 @@ sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import FMU_DIR
 from flexjoint.process_exit import run_then_exit
-from flexjoint.runner import prepare
-from flexjoint.sweep import evaluate_sample, make_plan, nominal_value, parse_vary, sample_table
-from flexjoint.sweep_exec import LocalPool
+from flexjoint.scenarios.runner import prepare
+from flexjoint.studies.executors import LocalPool
+from flexjoint.studies.sweep import (
+    evaluate_sample,
+    make_plan,
+    nominal_value,
+    parse_vary,
+    sample_table,
+)
 
 SINGLE_REPEATS = 7
 ROUNDS = 5

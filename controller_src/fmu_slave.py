@@ -9,7 +9,7 @@ parameter is retuned, so a step only passes the inputs to it.
 
 from __future__ import annotations
 
-from ..fmi_shell import TableSlave
+from ..shell import TableSlave
 from .fuzzy_pid import FuzzyPidLaw, validate_fuzzy_pid_parameters
 from .pid import PidLaw, PidState, validate_parameters
 from .variables import (

@@ -4,7 +4,7 @@ Both sets were written by ``flexjoint tune`` on the runs of ``scenarios/tune_nom
 (2000 deg/s from rest, then a -1 mN.m load step at 2 s) and ``scenarios/tune_noise.toml``
 (the same step, then Fig. 9b's measurement noise from 1.5 s to 10 s, another seed), default
 plant, with the same budget: population 50, 40 generations (2050 evaluations), seed 1, the
-search box ``flexjoint.tuning.BOUNDS``.  The PID first, on the documented cost alone (so it
+search box ``flexjoint.studies.tuning.BOUNDS``.  The PID first, on the documented cost alone (so it
 is the best fixed-gain PID this search finds); then the fuzzy PID, started from that PID (the
 fuzzy PID with all scales 0 is the same controller) and held to an RMS deviation under the
 noise of at most 0.2 % (the PID reached 0.2066 %), every percent above it costing 100::
@@ -14,7 +14,7 @@ noise of at most 0.2 % (the PID reached 0.2066 %), every percent above it costin
     flexjoint tune scenarios/tune_nominal.toml scenarios/tune_noise.toml --controller FuzzyPID \
         --start-from tuned_PID.toml --rms-limit 0.2
 
-Costs reached (``flexjoint.tuning``): PID 0.9071 (RMS 0.2066 %), FuzzyPID 0.8768 with the
+Costs reached (``flexjoint.studies.tuning``): PID 0.9071 (RMS 0.2066 %), FuzzyPID 0.8768 with the
 limit met (RMS 0.2000 %): lower on both.  Standard library only: this module runs inside the
 FMUs.
 """

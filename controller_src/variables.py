@@ -1,6 +1,6 @@
 """Variable tables of the controller FMUs ``PID`` and ``FuzzyPID`` (DESIGN.md, "Controller FMUs").
 
-Each row is ``(name, causality, variability, unit, description)``; the start values of the
+Each row is a :class:`~flexjoint.fmu.variable_table.VariableRow`; the start values of the
 parameters are in ``PID_DEFAULTS`` and ``FUZZY_DEFAULTS``.  Gains act on the speed error in
 rad/s: ``Kp`` in V per rad/s, ``Ki`` in V per rad (it integrates ``Ki*e``), ``Kd`` in V per
 rad/s^2.  The tables drive registration, the modelDescription units, docs and tests.
@@ -9,6 +9,7 @@ Standard library only: they run inside the FMUs.
 
 from __future__ import annotations
 
+from ..variable_table import VariableRow, rows
 from .tuned import FUZZY_TUNED, PID_TUNED
 
 __all__ = [
@@ -20,9 +21,7 @@ __all__ = [
     "PID_VARIABLES",
 ]
 
-Row = tuple[str, str, str, str, str]
-
-_IO: tuple[Row, ...] = (
+_IO: tuple[VariableRow, ...] = rows(
     ("omega_ref", "input", "continuous", "rad/s",
      "Desired speed of joint II (2000 deg/s = 34.906585 rad/s in the paper)"),
     ("omega2", "input", "continuous", "rad/s", "Measured speed of joint II"),
@@ -34,13 +33,13 @@ _IO: tuple[Row, ...] = (
     ("Kd", "output", "discrete", "V.s2/rad", "Derivative gain in force this step"),
 )
 
-_FUZZY_INCREMENTS: tuple[Row, ...] = (
+_FUZZY_INCREMENTS: tuple[VariableRow, ...] = rows(
     ("dKp", "output", "discrete", "V.s/rad", "Fuzzy increment of Kp this step (eq. 15)"),
     ("dKi", "output", "discrete", "V/rad", "Fuzzy increment of Ki this step (eq. 16)"),
     ("dKd", "output", "discrete", "V.s2/rad", "Fuzzy increment of Kd this step (eq. 17)"),
 )
 
-_PID_PARAMETERS: tuple[Row, ...] = (
+_PID_PARAMETERS: tuple[VariableRow, ...] = rows(
     ("Kp0", "parameter", "tunable", "V.s/rad", "Proportional gain (K'p of eq. 15)"),
     ("Ki0", "parameter", "tunable", "V/rad", "Integral gain (K'i of eq. 16)"),
     ("Kd0", "parameter", "tunable", "V.s2/rad", "Derivative gain (K'd of eq. 17)"),
@@ -51,7 +50,7 @@ _PID_PARAMETERS: tuple[Row, ...] = (
      "Time constant of the first-order filter on the error rate; 0 = plain difference"),
 )
 
-_FUZZY_PARAMETERS: tuple[Row, ...] = (
+_FUZZY_PARAMETERS: tuple[VariableRow, ...] = rows(
     ("q_e", "parameter", "tunable", "s/rad",
      "Quantization factor of the deviation: fuzzy input clip(q_e*d, -3, 3)"),
     ("q_de", "parameter", "tunable", "s2/rad",
@@ -70,8 +69,8 @@ FUZZY_DESCRIPTION = (
     "PID (eqs. 15-17) from the speed deviation of joint II and its rate."
 )
 
-PID_VARIABLES: tuple[Row, ...] = _IO + _PID_PARAMETERS
-FUZZY_VARIABLES: tuple[Row, ...] = _IO + _FUZZY_INCREMENTS + _PID_PARAMETERS + _FUZZY_PARAMETERS
+PID_VARIABLES: tuple[VariableRow, ...] = _IO + _PID_PARAMETERS
+FUZZY_VARIABLES: tuple[VariableRow, ...] = _IO + _FUZZY_INCREMENTS + _PID_PARAMETERS + _FUZZY_PARAMETERS
 
 PID_DEFAULTS: dict[str, float] = dict(PID_TUNED)
 FUZZY_DEFAULTS: dict[str, float] = dict(FUZZY_TUNED)

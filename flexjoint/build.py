@@ -11,6 +11,7 @@ that ``fmpy validate`` reports nothing.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import shutil
 import sys
@@ -21,14 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .atomic import write_atomically
-from .errors import UserError
-from .fmu_docs import write_documentation
-from .params import ParameterSet, check_parameter_table, load_parameter_file
+import flexjoint.fmu as fmu_package
+from flexjoint.atomic import write_atomically
+from flexjoint.errors import UserError
+from flexjoint.fmu.variable_table import VariableRow
+from flexjoint.interop.fmu_docs import write_documentation
+from flexjoint.params import ParameterSet, check_parameter_table, load_parameter_file
 
 __all__ = [
     "FMU_DIR",
-    "ROOT",
     "SPEC_FACTORIES",
     "FmuSpec",
     "baked_values",
@@ -44,15 +46,14 @@ __all__ = [
     "specs",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = Path("fmus")
 """Where FMUs are written by default: ``fmus/`` in the current directory."""
-SHELL = Path(__file__).with_name("fmi_shell.py")
+SHELL_FILES = ("shell.py", "variable_table.py")
+"""The FMI shell and the variable row: the modules of ``flexjoint.fmu`` beside its cores."""
 
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.005"}
 
-# Unit name -> exponents of the SI base units (FMI 2.0 BaseUnit attributes).
-UNITS: dict[str, dict[str, str]] = {
+SI_BASE_UNITS: dict[str, dict[str, str]] = {
     "1": {},
     "s": {"s": "1"},
     "rad": {"rad": "1"},
@@ -72,11 +73,11 @@ UNITS: dict[str, dict[str, str]] = {
     "s/rad": {"s": "1", "rad": "-1"},
     "s2/rad": {"s": "2", "rad": "-1"},
 }
+"""Unit name -> exponents of the SI base units (the FMI 2.0 ``BaseUnit`` attributes)."""
 
-Table = tuple[tuple[str, str, str, str, str], ...]
+Table = tuple[VariableRow, ...]
 
-_CONTROLLER_EQUATIONS = ("controller_src/fuzzy_pid.py", "controller_src/fuzzy.py",
-                         "controller_src/pid.py")
+_CONTROLLER_EQUATIONS = ("controller/fuzzy_pid.py", "controller/fuzzy.py", "controller/pid.py")
 
 
 @dataclass(frozen=True)
@@ -88,24 +89,22 @@ class FmuSpec:
     model_name : str
         The FMU's model name and identifier.
     packages : tuple of str
-        Core packages (folders at the repository root) bundled into the FMU.
+        Core packages of :mod:`flexjoint.fmu` (``plant``, ``controller``, ``loop``) bundled
+        into the FMU beside the FMI shell.
     slave : str
         ``package.module`` of the slave class inside the bundle.
-    variables : tuple
-        The variable table ``(name, causality, variability, unit, description)``.
+    variables : tuple of VariableRow
+        The variable table.
     defaults : dict
         Parameter defaults, by name.
     validate : callable, optional
         Physical checks of a merged parameter set (returns problems).
     data_suffixes : tuple of str
         The files of a core package that are bundled.
-    root_modules : tuple of str
-        Single modules (paths from the repository root) bundled at the bundle's root,
-        beside ``fmi_shell.py`` (the loop FMU's ``flexjoint/closed_loop.py``).
     description : str
         One paragraph on the model, for its documentation page.
     equations : tuple of str
-        Source files (from the repository root) whose docstrings give the model's
+        Source files (paths inside :mod:`flexjoint.fmu`) whose docstrings give the model's
         equations, shown on its documentation page.
     parts : tuple of str
         Models whose tables of a parameter file also apply to this FMU (the loop FMU takes
@@ -119,62 +118,75 @@ class FmuSpec:
     defaults: dict[str, float]
     validate: Callable[[dict[str, float]], list[str]] | None = None
     data_suffixes: tuple[str, ...] = field(default=(".py", ".txt"))
-    root_modules: tuple[str, ...] = ()
     description: str = ""
     equations: tuple[str, ...] = ()
     parts: tuple[str, ...] = ()
 
     def parameter_names(self) -> list[str]:
         """The names of the FMU's parameters, in table order."""
-        return [row[0] for row in self.variables if row[1] == "parameter"]
+        return [row.name for row in self.variables if row.causality == "parameter"]
+
+    def equation_files(self) -> list[Path]:
+        """The files named by :attr:`equations`, where this installation holds them."""
+        return [fmu_source(path) for path in self.equations]
+
+
+def fmu_source(path: str) -> Path:
+    """The file ``path`` (``"plant/core.py"``, ``"shell.py"``) of :mod:`flexjoint.fmu`.
+
+    The core packages may live elsewhere than under ``flexjoint/fmu/`` (a checkout keeps them
+    in ``plant_src/`` and ``controller_src/``): each is found through its import.
+    """
+    package, _, name = path.rpartition("/")
+    if not package:
+        return Path(fmu_package.__file__).parent / name
+    module = importlib.import_module(f"flexjoint.fmu.{package}")
+    return Path(module.__file__).parent / name
 
 
 def _plant_spec() -> FmuSpec:
-    from plant_src import parameters, variables
+    from flexjoint.fmu.plant import parameters, variables
 
-    return FmuSpec(variables.MODEL_NAME, ("plant_src",), "plant_src.fmu_slave",
+    return FmuSpec(variables.MODEL_NAME, ("plant",), "plant.fmu_slave",
                    variables.VARIABLES, variables.START_VALUES, parameters.validate,
-                   description=variables.DESCRIPTION, equations=("plant_src/core.py",))
+                   description=variables.DESCRIPTION, equations=("plant/core.py",))
 
 
 def _pid_spec() -> FmuSpec:
-    from controller_src import pid, variables
+    from flexjoint.fmu.controller import pid, variables
 
-    return FmuSpec("PID", ("controller_src",), "controller_src.fmu_slave",
+    return FmuSpec("PID", ("controller",), "controller.fmu_slave",
                    variables.PID_VARIABLES, variables.PID_DEFAULTS, pid.validate_parameters,
-                   description=variables.PID_DESCRIPTION, equations=("controller_src/pid.py",))
+                   description=variables.PID_DESCRIPTION, equations=("controller/pid.py",))
 
 
 def _fuzzy_pid_spec() -> FmuSpec:
-    from controller_src import fuzzy_pid, variables
+    from flexjoint.fmu.controller import fuzzy_pid, variables
 
-    return FmuSpec("FuzzyPID", ("controller_src",), "controller_src.fmu_slave",
+    return FmuSpec("FuzzyPID", ("controller",), "controller.fmu_slave",
                    variables.FUZZY_VARIABLES, variables.FUZZY_DEFAULTS,
                    fuzzy_pid.validate_fuzzy_pid_parameters,
                    description=variables.FUZZY_DESCRIPTION, equations=_CONTROLLER_EQUATIONS)
 
 
 def _loop_spec() -> FmuSpec:
-    from controller_src import variables as controller
-    from loop_src import variables as loop
-    from plant_src import variables as plant
+    from flexjoint.fmu.controller import variables as controller
+    from flexjoint.fmu.loop import variables as loop
+    from flexjoint.fmu.plant import variables as plant
 
-    return FmuSpec(loop.MODEL_NAME, ("plant_src", "controller_src", "loop_src"),
-                   "loop_src.fmu_slave",
+    return FmuSpec(loop.MODEL_NAME, ("plant", "controller", "loop"), "loop.fmu_slave",
                    loop.loop_variables(plant.VARIABLES, controller.FUZZY_VARIABLES),
                    loop.loop_defaults(plant.START_VALUES, controller.FUZZY_DEFAULTS),
-                   _validate_loop,
-                   root_modules=("flexjoint/closed_loop.py",), description=loop.DESCRIPTION,
-                   equations=("flexjoint/closed_loop.py", "plant_src/core.py",
-                              *_CONTROLLER_EQUATIONS),
+                   _validate_loop, description=loop.DESCRIPTION,
+                   equations=("loop/closed_loop.py", "plant/core.py", *_CONTROLLER_EQUATIONS),
                    parts=(plant.MODEL_NAME, "FuzzyPID"))
 
 
 def _validate_loop(values: dict[str, float]) -> list[str]:
-    """The loop FMU's own checks (``loop_src.variables.check_loop``) with the repository's cores."""
-    from controller_src.fuzzy_pid import validate_fuzzy_pid_parameters
-    from loop_src.variables import check_loop
-    from plant_src.parameters import DEFAULTS, validate
+    """The loop FMU's own checks (:func:`flexjoint.fmu.loop.variables.check_loop`)."""
+    from flexjoint.fmu.controller.fuzzy_pid import validate_fuzzy_pid_parameters
+    from flexjoint.fmu.loop.variables import check_loop
+    from flexjoint.fmu.plant.parameters import DEFAULTS, validate
 
     return check_loop(values, list(DEFAULTS), validate, validate_fuzzy_pid_parameters)
 
@@ -190,28 +202,24 @@ SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {
 
 def specs() -> dict[str, FmuSpec]:
     """Return the spec of every FMU, by model name."""
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     return {name: factory() for name, factory in SPEC_FACTORIES.items()}
 
 
-
-
-
-def _source_files(spec: FmuSpec) -> list[Path]:
-    """The shell, the root modules, then the files of each core package."""
-    files = [SHELL] + [ROOT / module for module in spec.root_modules]
+def _source_files(spec: FmuSpec) -> list[tuple[str, Path]]:
+    """``(path in the bundle, file)`` of the shell files, then of each core package's files."""
+    files = [(name, fmu_source(name)) for name in SHELL_FILES]
     for package in spec.packages:
-        files += sorted(p for p in (ROOT / package).iterdir()
-                        if p.is_file() and p.suffix in spec.data_suffixes)
+        folder = fmu_source(f"{package}/__init__.py").parent
+        files += [(f"{package}/{p.name}", p) for p in sorted(folder.iterdir())
+                  if p.is_file() and p.suffix in spec.data_suffixes]
     return files
 
 
 def code_digest(spec: FmuSpec) -> str:
     """A short hash of the FMU's code and data files."""
     digest = hashlib.sha256()
-    for path in _source_files(spec):
-        digest.update(path.name.encode())
+    for name, path in _source_files(spec):
+        digest.update(name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:10]
 
@@ -229,22 +237,19 @@ def _stage_bundle(spec: FmuSpec, staging: Path, bundle: str, starts: dict[str, f
     (package / "__init__.py").write_text(
         f'"""Code of the FMU {spec.model_name}, bundled by flexjoint build."""\n'
         "import os\nimport sys\n\n"
-        "# numpy's OpenBLAS threads crash a C host at exit (DESIGN.md, known traps)\n"
+        "# numpy's OpenBLAS threads crash a C host at exit (docs/fmus.md, robustness)\n"
         "if 'numpy' not in sys.modules:\n"
         "    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')\n"
     )
-    for path in [SHELL] + [ROOT / module for module in spec.root_modules]:
-        shutil.copy2(path, package / path.name)
     for core in spec.packages:
         (package / core).mkdir()
-        for path in _source_files(spec):
-            if path.parent == ROOT / core:
-                shutil.copy2(path, package / core / path.name)
+    for name, path in _source_files(spec):
+        shutil.copy2(path, package / name)
     (package / "start_values.json").write_text(json.dumps({spec.model_name: starts}, indent=1))
     for folder in (package, staging):  # resources/requirements.txt is what pythonfmu deploy reads
         (folder / "requirements.txt").write_text("numpy\n")
     write_documentation(staging.parent / "documentation", spec.model_name, spec.description,
-                        spec.variables, starts, [ROOT / path for path in spec.equations])
+                        spec.variables, starts, spec.equation_files())
     module, class_name = spec.slave, spec.model_name
     entry = staging / f"{bundle}_fmu.py"
     entry.write_text(
@@ -318,7 +323,7 @@ def _rewrite_archive(raw: Path, target: Path, variables: Table) -> None:
 def complete_model_description(xml: bytes, variables: Table) -> bytes:
     """Add units, unit definitions, ``InitialUnknowns`` and the default experiment."""
     root = ET.fromstring(xml)
-    units = {row[0]: row[3] for row in variables}
+    units = {row.name: row.unit for row in variables}
     model_variables = root.find("ModelVariables")
     outputs = []
     for index, scalar in enumerate(model_variables.findall("ScalarVariable"), start=1):
@@ -346,10 +351,11 @@ def complete_model_description(xml: bytes, variables: Table) -> bytes:
 def _unit_definitions(names: Iterable[str]) -> ET.Element:
     element = ET.Element("UnitDefinitions")
     for name in names:
-        if name not in UNITS:
-            raise ValueError(f"unit '{name}' has no SI definition in flexjoint.build.UNITS")
+        if name not in SI_BASE_UNITS:
+            raise ValueError(f"unit '{name}' has no SI definition in "
+                             "flexjoint.build.SI_BASE_UNITS")
         unit = ET.SubElement(element, "Unit", {"name": name})
-        ET.SubElement(unit, "BaseUnit", UNITS[name])
+        ET.SubElement(unit, "BaseUnit", SI_BASE_UNITS[name])
     return element
 
 

@@ -22,7 +22,7 @@ import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from .errors import UserError
+from flexjoint.errors import UserError
 
 __all__ = ["ParameterSet", "check_parameter_table", "format_toml", "load_parameter_file"]
 

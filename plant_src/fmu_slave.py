@@ -6,7 +6,7 @@ beside the shared FMI shell under one bundle package (hence the ``..`` import).
 
 from __future__ import annotations
 
-from ..fmi_shell import TableSlave
+from ..shell import TableSlave
 from .core import PlantIntegrator, build_model
 from .parameters import validate
 from .variables import DESCRIPTION, START_VALUES, VARIABLES

@@ -1,12 +1,13 @@
 """The variable table of the plant FMU ``FlexibleJointPlant`` (DESIGN.md, "Plant FMU").
 
-Each row is ``(name, causality, variability, unit, description)``.  This one table drives
+Each row is a :class:`~flexjoint.fmu.variable_table.VariableRow`.  This one table drives
 the FMU's registration, the modelDescription fix-up (units), the FMU's documentation and
 the tests.  Standard library only: it runs inside the FMU.
 """
 
 from __future__ import annotations
 
+from ..variable_table import VariableRow, rows
 from .parameters import DEFAULTS
 
 __all__ = ["DESCRIPTION", "MODEL_NAME", "START_VALUES", "VARIABLES"]
@@ -18,7 +19,7 @@ DESCRIPTION = (
     "stiction on both joints; exact zero-order-hold integration."
 )
 
-VARIABLES: tuple[tuple[str, str, str, str, str], ...] = (
+VARIABLES: tuple[VariableRow, ...] = rows(
     ("e_a", "input", "continuous", "V", "Armature voltage of the DC motor (eq. 2)"),
     ("tau_d2", "input", "continuous", "N.m",
      "External torque on joint II, a disturbance; positive drives it forward (eq. 9)"),
@@ -28,7 +29,7 @@ VARIABLES: tuple[tuple[str, str, str, str, str], ...] = (
     ("omega2", "output", "continuous", "rad/s", "Angular speed of joint II"),
     ("i_d", "output", "continuous", "A", "Armature current of the DC motor (eq. 4)"),
 ) + tuple(
-    (name, "parameter", "fixed", par.unit, f"{par.description} [{par.source}]")
+    VariableRow(name, "parameter", "fixed", par.unit, f"{par.description} [{par.source}]")
     for name, par in DEFAULTS.items()
 )
 

@@ -42,7 +42,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from flexjoint.fmi_host import ExtractedFmu, LogEntry
+from flexjoint.cosim.fmi_host import ExtractedFmu, LogEntry
 
 CANONICAL_STEPS = 8
 SAME = "same as fresh"

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from flexjoint.cli import main
-from flexjoint.fmi_host import ExtractedFmu, FmuInstance
+from flexjoint.cli.main import main
+from flexjoint.cosim.fmi_host import ExtractedFmu, FmuInstance
 
 ROOT = Path(__file__).resolve().parents[1]
 README_SECTION = "## Bad input and what you get"

@@ -12,7 +12,7 @@ from pathlib import Path
 import fmpy
 import pytest
 
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cosim.fmi_host import ExtractedFmu
 
 HOST_DIR = Path(__file__).with_name("c_host")
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"  # the standard's headers, as fmpy ships them

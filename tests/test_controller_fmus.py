@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from flexjoint.fmu.controller.fuzzy import infer
+from flexjoint.fmu.controller.variables import FUZZY_DEFAULTS
 from fmpy.fmi1 import FMICallException
 
-from controller_src.fuzzy import infer
-from controller_src.variables import FUZZY_DEFAULTS
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cosim.fmi_host import ExtractedFmu
 
 H = 0.005
 GAINS = ["dKp", "dKi", "dKd", "Kp", "Ki", "Kd"]

@@ -12,8 +12,8 @@ from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
 from fmpy.util import read_csv, read_ref_opt_file
 
 from flexjoint.build import SPEC_FACTORIES
-from flexjoint.cli import main
-from flexjoint.cross_check import CASES, model_folder, write_cross_check
+from flexjoint.cli.main import main
+from flexjoint.interop.cross_check import CASES, model_folder, write_cross_check
 
 MODELS = list(SPEC_FACTORIES)
 

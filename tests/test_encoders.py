@@ -6,18 +6,18 @@ import math
 
 import numpy as np
 import pytest
+from flexjoint.fmu.plant.core import steady_state_voltage
 from scipy.optimize import brentq
 
-from flexjoint.encoders import encoder_counts, moving_average, speeds_from_angles
-from flexjoint.experiment import (
+from flexjoint.identification.encoders import encoder_counts, moving_average, speeds_from_angles
+from flexjoint.identification.model import simulate_angles
+from flexjoint.identification.rig_test import (
     ExperimentSpec,
     measure,
     run_plant_fmu,
     synthetic_record,
     voltage_profile,
 )
-from flexjoint.id_model import simulate_angles
-from plant_src.core import steady_state_voltage
 
 COUNT = 2 * math.pi / 4000
 

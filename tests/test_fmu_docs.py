@@ -7,8 +7,8 @@ from html.parser import HTMLParser
 
 import pytest
 
-from flexjoint.build import ROOT, SPEC_FACTORIES, specs
-from flexjoint.fmu_docs import module_docstring
+from flexjoint.build import SPEC_FACTORIES, specs
+from flexjoint.interop.fmu_docs import module_docstring
 
 MODELS = list(SPEC_FACTORIES)
 
@@ -54,13 +54,13 @@ def test_documentation_lists_every_variable_with_its_unit_and_start(fmu_dir, mod
     parser.feed(page)
     rows = {cells[0]: cells for cells in parser.rows if cells}
     spec = specs()[model]
-    assert set(rows) == {row[0] for row in spec.variables}
+    assert set(rows) == {row.name for row in spec.variables}
     for name, causality, variability, unit, description in spec.variables:
         assert rows[name][1:4] == [causality, variability, unit]
         assert rows[name][5] == description
         if causality == "parameter":
             assert float(rows[name][4]) == spec.defaults[name]
-    assert parser.pre == [module_docstring(ROOT / path) for path in spec.equations]
+    assert parser.pre == [module_docstring(path) for path in spec.equation_files()]
 
 
 @pytest.mark.parametrize("model", MODELS)

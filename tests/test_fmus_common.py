@@ -8,7 +8,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from flexjoint.build import SPEC_FACTORIES, specs
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cosim.fmi_host import ExtractedFmu
 
 MODELS = list(SPEC_FACTORIES)
 
@@ -23,7 +23,7 @@ DRIVE = {
 
 def outputs_of(model: str) -> list[str]:
     """The output names of a model, from its variable table."""
-    return [row[0] for row in specs()[model].variables if row[1] == "output"]
+    return [row.name for row in specs()[model].variables if row.causality == "output"]
 
 
 def varying_inputs(model: str, k: int) -> dict[str, float]:
@@ -50,7 +50,7 @@ def test_fmpy_validate_reports_nothing(fmu_dir, model):
 @pytest.mark.parametrize("model", MODELS)
 def test_every_variable_has_causality_variability_unit_description(fmu_dir, model):
     md = fmpy.read_model_description(str(fmu_dir / f"{model}.fmu"))
-    assert {v.name for v in md.modelVariables} == {row[0] for row in specs()[model].variables}
+    assert {v.name for v in md.modelVariables} == {row.name for row in specs()[model].variables}
     for v in md.modelVariables:
         assert v.causality in ("input", "output", "parameter"), v.name
         assert v.variability in ("continuous", "discrete", "fixed", "tunable"), v.name

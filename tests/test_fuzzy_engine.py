@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 import simpful as sf
-
-from controller_src import fuzzy
+from flexjoint.fmu.controller import fuzzy
 
 OUTPUTS = ("yKp", "yKi", "yKd")
 PAPER_TO_SET = {"0": "Z", "NB": "NB", "NM": "NM", "NS": "NS", "PS": "PS", "PM": "PM", "PB": "PB"}

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexjoint.cli import main
-from flexjoint.id_data import read_record
+from flexjoint.cli.main import main
+from flexjoint.identification.records import read_record
 
 N = 150
 H = 0.005

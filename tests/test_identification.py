@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flexjoint.fmu.plant.parameters import DEFAULTS
 
-from flexjoint.cli import main
-from flexjoint.encoders import moving_average, speeds_from_angles
-from flexjoint.experiment import run_plant_fmu
-from flexjoint.id_data import read_record
-from flexjoint.id_model import UNKNOWN
-from flexjoint.id_report import identifiability
-from flexjoint.identification import identify
+from flexjoint.cli.main import main
+from flexjoint.identification.encoders import moving_average, speeds_from_angles
+from flexjoint.identification.fit import identify
+from flexjoint.identification.model import UNKNOWN
+from flexjoint.identification.records import read_record
+from flexjoint.identification.report import identifiability
+from flexjoint.identification.rig_test import run_plant_fmu
 from flexjoint.params import format_toml
-from plant_src.parameters import DEFAULTS
 
 pytestmark = pytest.mark.slow
 

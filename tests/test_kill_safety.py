@@ -91,7 +91,7 @@ COMMANDS = (
 
 
 def _command_line(*arguments: str) -> list[str]:
-    return [sys.executable, "-m", "flexjoint.cli", *arguments]
+    return [sys.executable, "-m", "flexjoint", *arguments]
 
 
 def _environment() -> dict[str, str]:

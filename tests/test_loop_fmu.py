@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cosim.fmi_host import ExtractedFmu
 
 REF = math.radians(2000.0)
 H = 0.005
@@ -141,7 +141,7 @@ def test_impossible_parameters_of_either_part_refuse_every_step(fmu_dir, name, v
 
 
 def test_a_parameter_file_for_the_plant_and_the_controller_feeds_the_loop(tmp_path):
-    from flexjoint.cli import main
+    from flexjoint.cli.main import main
 
     params = tmp_path / "p.toml"
     params.write_text("[FlexibleJointPlant]\nK = 0.002\n[FuzzyPID]\nKp0 = 2.5\nq_e = 0.2\n"

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from toy_fmus import build_toy_fmus
 
-from flexjoint.events import NoiseEvent, StepEvent
-from flexjoint.master import ORDERINGS, Experiment, Master, SimulationError
-from flexjoint.noise import white_noise
-from flexjoint.run_command import ORDERING_CHOICES
+from flexjoint.cli.run import ORDERING_CHOICES
+from flexjoint.cosim.events import NoiseEvent, StepEvent
+from flexjoint.cosim.master import ORDERINGS, Experiment, Master, SimulationError
+from flexjoint.cosim.noise import white_noise
 
 H, G, X0, U0, STEPS = 0.01, -3.0, 1.0, 0.5, 200
 LOOP = {"gain.u": "integrator.x", "integrator.u": "gain.y"}

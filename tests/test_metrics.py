@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from flexjoint.metrics import response_metrics, settle_time, step_metrics
+from flexjoint.scenarios.metrics import response_metrics, settle_time, step_metrics
 
 TAU, R = 0.1, 30.0
 T = np.linspace(0.0, 2.0, 200_001)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from flexjoint.noise import white_noise
+from flexjoint.cosim.noise import white_noise
 
 PSD, H, N = 0.4 * (math.pi / 180) ** 2, 0.005, 200_000
 

@@ -7,14 +7,13 @@ import math
 
 import numpy as np
 import pytest
-
-from controller_src import fuzzy
-from controller_src.fuzzy_pid import (
+from flexjoint.fmu.controller import fuzzy
+from flexjoint.fmu.controller.fuzzy_pid import (
     fuzzy_gains,
     fuzzy_pid_step,
     validate_fuzzy_pid_parameters,
 )
-from controller_src.pid import PidState, pid_step, validate_parameters
+from flexjoint.fmu.controller.pid import PidState, pid_step, validate_parameters
 
 H = 0.005
 FUZZY = {"q_e": 0.2, "q_de": 0.01, "s_Kp": 0.3, "s_Ki": 1.0, "s_Kd": 0.002}

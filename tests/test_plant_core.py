@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
-
-from plant_src.core import PlantIntegrator, build_model, steady_state_voltage
-from plant_src.expm import expm
-from plant_src.parameters import DEFAULTS, validate
+from flexjoint.fmu.plant.core import PlantIntegrator, build_model, steady_state_voltage
+from flexjoint.fmu.plant.expm import expm
+from flexjoint.fmu.plant.parameters import DEFAULTS, validate
 
 P = {name: par.value for name, par in DEFAULTS.items()}
 BREAKAWAY_V = P["f1"] * P["R"] / (P["Km"] * P["i_m"])

@@ -9,13 +9,13 @@ from xml.etree import ElementTree as ET
 import fmpy
 import numpy as np
 import pytest
+from flexjoint.fmu.plant.parameters import DEFAULTS
 from fmpy.fmi1 import FMICallException
 from scipy.integrate import solve_ivp
 
 from flexjoint.build import build_fmu, specs
-from flexjoint.cli import main
-from flexjoint.fmi_host import ExtractedFmu
-from plant_src.parameters import DEFAULTS
+from flexjoint.cli.main import main
+from flexjoint.cosim.fmi_host import ExtractedFmu
 
 P = {name: par.value for name, par in DEFAULTS.items()}
 SPEEDS = ["omega1", "omega2"]

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from flexjoint.fmu.plant.parameters import DEFAULTS
 
-from flexjoint.encoders import moving_average, speeds_from_angles
-from flexjoint.experiment import ExperimentSpec, voltage_profile
-from flexjoint.id_data import record_from_arrays
-from flexjoint.id_model import UNKNOWN, known_parameters, simulate_angles
-from flexjoint.rls import recursive_least_squares, regression_form, rls_estimate
-from plant_src.parameters import DEFAULTS
+from flexjoint.identification.encoders import moving_average, speeds_from_angles
+from flexjoint.identification.model import UNKNOWN, known_parameters, simulate_angles
+from flexjoint.identification.records import record_from_arrays
+from flexjoint.identification.rig_test import ExperimentSpec, voltage_profile
+from flexjoint.identification.rls import recursive_least_squares, regression_form, rls_estimate
 
 TRUTH = {name: DEFAULTS[name].value for name in UNKNOWN}
 

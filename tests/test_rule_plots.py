@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import struct
 
-from flexjoint.cli import main
+from flexjoint.cli.main import main
 
 
 def png_size(path):

@@ -8,15 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flexjoint.fmu.plant.core import steady_state_voltage
 from fmpy.util import read_csv
 from scipy.optimize import brentq
 
-from flexjoint import outputs
-from flexjoint.cli import main
-from flexjoint.run_command import scenario_files
-from flexjoint.runner import prepare
-from flexjoint.scenario import load_scenario
-from plant_src.core import steady_state_voltage
+from flexjoint.cli.main import main
+from flexjoint.cli.run import scenario_files
+from flexjoint.scenarios import outputs
+from flexjoint.scenarios.runner import prepare
+from flexjoint.scenarios.schema import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,15 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flexjoint.fmu.controller.fuzzy_pid import fuzzy_pid_step
+from flexjoint.fmu.controller.pid import PidState
+from flexjoint.fmu.controller.variables import FUZZY_DEFAULTS
+from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 from fmpy.util import read_csv
 
-from controller_src.fuzzy_pid import fuzzy_pid_step
-from controller_src.pid import PidState
-from controller_src.variables import FUZZY_DEFAULTS
-from flexjoint.cli import main
-from flexjoint.master import Master
-from flexjoint.runner import experiment_for, prepare, run_scenario
-from plant_src.core import PlantIntegrator, build_model
+from flexjoint.cli.main import main
+from flexjoint.cosim.master import Master
+from flexjoint.scenarios.runner import experiment_for, prepare, run_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 OMEGA_REF = math.radians(2000.0)

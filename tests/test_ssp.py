@@ -10,10 +10,10 @@ import fmpy
 import numpy as np
 import pytest
 
-from flexjoint.cli import main
-from flexjoint.master import Master
-from flexjoint.runner import experiment_for, prepare
-from flexjoint.ssp_export import NAMESPACES, SSD_NAME
+from flexjoint.cli.main import main
+from flexjoint.cosim.master import Master
+from flexjoint.interop.ssp import NAMESPACES, SSD_NAME
+from flexjoint.scenarios.runner import experiment_for, prepare
 
 SCHEMA = Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"
 STEPS = 400

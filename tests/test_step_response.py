@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from flexjoint.cli import main
+from flexjoint.cli.main import main
 
 
 def test_prints_the_22_V_response(tmp_path, fmu_dir, capsys):

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexjoint.cli import main
+from flexjoint.cli.main import main
+from flexjoint.cosim.master import Master
 from flexjoint.errors import UserError
-from flexjoint.master import Master
-from flexjoint.runner import prepare, run_scenario
-from flexjoint.sweep import (
+from flexjoint.scenarios.runner import prepare, run_scenario
+from flexjoint.studies.executors import LocalPool, run_in_process, run_on_dask
+from flexjoint.studies.sweep import (
     SampleResult,
     Spec,
     Variation,
@@ -27,7 +28,6 @@ from flexjoint.sweep import (
     sample_table,
     summarize,
 )
-from flexjoint.sweep_exec import LocalPool, run_in_process, run_on_dask
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -246,7 +246,7 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_nothing(fmu_dir: Path,
     # a shell's background job ignores SIGINT and its children inherit that: undo it first
     main_with_sigint = ("import runpy, signal, sys; signal.signal(signal.SIGINT, "
                         "signal.default_int_handler); sys.argv[0] = 'flexjoint'; "
-                        "runpy.run_module('flexjoint.cli', run_name='__main__')")
+                        "runpy.run_module('flexjoint', run_name='__main__')")
     process = subprocess.Popen(
         [sys.executable, "-c", main_with_sigint, "sweep", str(path), "--vary",
          "plant.K=0.7:1.3", "--samples", "40", "--workers", "2", "-o", str(out),
@@ -283,9 +283,9 @@ def _marked_processes(mark: str) -> list[int]:
 UNGUARDED_SCRIPT = """
 import sys
 from flexjoint.errors import UserError
-from flexjoint.runner import prepare
-from flexjoint.sweep import make_plan, nominal_value, parse_vary, sample_table
-from flexjoint.sweep_exec import LocalPool
+from flexjoint.scenarios.runner import prepare
+from flexjoint.studies.sweep import make_plan, nominal_value, parse_vary, sample_table
+from flexjoint.studies.executors import LocalPool
 # no `if __name__ == "__main__"`: each spawned worker re-runs this file and dies in
 # its bootstrap (multiprocessing refuses to start processes there)
 [(scenario, infos)] = prepare([sys.argv[1]], sys.argv[2])

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-from controller_src import fuzzy
+from flexjoint.fmu.controller import fuzzy
 
 # Table 1 of the paper, row by row (rows: the deviation NB..PB; columns: its rate NB..PB).
 PAPER_TABLE_1 = {

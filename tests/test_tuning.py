@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flexjoint.fmu.controller.variables import FUZZY_DEFAULTS, PID_DEFAULTS
 
-from controller_src.variables import FUZZY_DEFAULTS, PID_DEFAULTS
-from flexjoint.cli import main
-from flexjoint.closed_loop import ClosedLoop
-from flexjoint.fmi_host import ExtractedFmu
+from flexjoint.cli.main import main
+from flexjoint.cosim.fmi_host import ExtractedFmu
+from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.params import load_parameter_file
-from flexjoint.tuning import (
+from flexjoint.studies.tuning import (
     BOUNDS,
     PID_EQUIVALENT,
     NoiseTerms,

@@ -1,0 +1,214 @@
+"""``flexjoint experiment`` and ``flexjoint identify``: the identification test and its fit.
+
+``experiment`` runs the paper's test (section 3) on the plant FMU and measures it as the rig
+does (:mod:`flexjoint.identification.rig_test`); ``identify`` estimates K, C1, C2, f1, f2 from such a
+record (:mod:`flexjoint.identification.fit`), prints the report, writes the parameter file that
+``flexjoint build --params`` accepts, and with ``--plot`` the figures like Figs. 4-5.
+A fit that does not converge prints its figures, writes nothing and exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from flexjoint.build import FMU_DIR
+from flexjoint.errors import UserError
+from flexjoint.identification.encoders import COUNTS_PER_REV
+
+__all__ = ["EXPECTED_SIMULATIONS", "add_parsers", "load_plant_parameters", "progress_callback",
+           "run_experiment", "run_identify"]
+
+PLANT = "FlexibleJointPlant"
+EXPECTED_SIMULATIONS = 100
+"""A typical identification's simulations, the length of its progress bar."""
+_NOT_CONVERGED = 1
+
+
+def add_parsers(subparsers: Any) -> None:
+    """Add the ``experiment`` and ``identify`` subcommands to the ``flexjoint`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse subparsers action
+        What ``ArgumentParser.add_subparsers`` returned.
+    """
+    _add_experiment(subparsers)
+    _add_identify(subparsers)
+
+
+def _add_experiment(subparsers: Any) -> None:
+    exp = subparsers.add_parser(
+        "experiment", help="synthetic measurements of the identification test (plant FMU)",
+        description="Run the identification test on the plant FMU (from rest, a constant "
+                    "voltage or a sequence of levels) and measure it as the rig does: "
+                    "encoder I on the motor shaft, encoder II on joint II, speeds from count "
+                    "differences, a causal moving average (the paper's smoothing of order 4). "
+                    "Writes the CSV time, e_a, omega1, omega2.")
+    exp.add_argument("-o", "--output", type=Path, default=Path("results/experiment.csv"),
+                     help="the CSV to write (default: results/experiment.csv)")
+    exp.add_argument("--voltage", type=float, default=22.0, help="constant voltage, V "
+                     "(default 22, the paper's test)")
+    exp.add_argument("--levels", type=float, nargs="+", metavar="V",
+                     help="voltage levels held one after the other (overrides --voltage), "
+                          "e.g. --levels 8 15 22")
+    exp.add_argument("--switch-times", type=float, nargs="+", metavar="T",
+                     help="when each level after the first starts, s (default: equal shares)")
+    exp.add_argument("--duration", type=float, default=10.0, help="s (default 10)")
+    exp.add_argument("--step", type=float, default=0.005, help="sample period, s (default 0.005)")
+    exp.add_argument("--smooth", type=int, default=4, metavar="N",
+                     help="order of the causal moving average on the speeds (default 4; "
+                          "1: none)")
+    exp.add_argument("--no-quantize", action="store_true",
+                     help="ideal encoders: angles not rounded to whole counts")
+    exp.add_argument("--noise", type=float, default=0.0, metavar="STD",
+                     help="white noise added to each speed before smoothing, rad/s")
+    exp.add_argument("--seed", type=int, default=0, help="seed of the noise and the encoder "
+                     "offsets (default 0)")
+    exp.add_argument("--counts-per-rev", type=int, default=COUNTS_PER_REV,
+                     help=f"encoder counts per revolution (default {COUNTS_PER_REV}: 1000 lines "
+                          "in quadrature)")
+    exp.add_argument("--params", type=Path, metavar="FILE.toml",
+                     help=f"plant parameters of the simulated rig ([{PLANT}] table)")
+    exp.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
+                     help="where the FMUs are (built when missing or outdated)")
+    exp.set_defaults(func=run_experiment)
+
+
+def _add_identify(subparsers: Any) -> None:
+    ide = subparsers.add_parser(
+        "identify", help="estimate K, C1, C2, f1, f2 from a test record",
+        description="Estimate K, C1, C2, f1, f2 (the others known) from a CSV time, e_a, "
+                    "omega1, omega2 that starts at rest: RLS (eqs. 13-14), then an "
+                    "output-error fit simulating the plant core.  Prints the estimates, "
+                    "standard errors, RMS errors, correlations and what the data do not "
+                    "determine; writes a parameter file for flexjoint build --params.")
+    ide.add_argument("data", type=Path, metavar="DATA.csv", help="the record")
+    ide.add_argument("-o", "--output", type=Path, default=None, metavar="PARAMS.toml",
+                     help="the parameter file to write (default: DATA_params.toml beside "
+                          "the data)")
+    ide.add_argument("--smooth", type=int, default=4, metavar="N",
+                     help="the moving average order the data went through, applied to the "
+                          "model too (default 4; 1: none)")
+    ide.add_argument("--plot", type=Path, default=None, metavar="DIR",
+                     help="write fig4_joint1.png and fig5_joint2.png (like Figs. 4-5) here")
+    ide.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+                     help=f"known plant parameters ([{PLANT}]; the defaults for the others; "
+                          "values of K, C1, C2, f1, f2 there are ignored)")
+    ide.add_argument("--max-evaluations", type=int, default=40, metavar="N",
+                     help="evaluations per stage of the fit before it counts as not "
+                          "converged (default 40)")
+    ide.set_defaults(func=run_identify)
+
+
+def load_plant_parameters(path: Path | None) -> dict[str, float]:
+    """The ``[FlexibleJointPlant]`` table of a parameter file, checked (empty without a file).
+
+    Parameters
+    ----------
+    path : Path or None
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        Parameter name to value (SI).
+
+    Raises
+    ------
+    UserError
+        Naming the file and key when the file or a value is bad, or the table is missing.
+    """
+    if path is None:
+        return {}
+    from flexjoint.fmu.plant.parameters import DEFAULTS, validate
+    from flexjoint.params import check_parameter_table, load_parameter_file
+
+    tables = load_parameter_file(path)
+    if PLANT not in tables:
+        raise UserError(f"{path}: no [{PLANT}] table")
+    known = {name: par.value for name, par in DEFAULTS.items()}
+    return check_parameter_table(str(path), PLANT, tables[PLANT], known, validate)
+
+
+def run_experiment(args: argparse.Namespace) -> int:
+    """``flexjoint experiment``: run, measure, write the CSV; print a summary line."""
+    from flexjoint.build import ensure_built
+    from flexjoint.identification.rig_test import ExperimentSpec, synthetic_record, write_record
+
+    levels = tuple(args.levels) if args.levels else (args.voltage,)
+    spec = ExperimentSpec(levels=levels, switch_times=tuple(args.switch_times)
+                          if args.switch_times else None, duration=args.duration,
+                          step=args.step, quantize=not args.no_quantize, smooth=args.smooth,
+                          noise=args.noise, seed=args.seed, counts_per_rev=args.counts_per_rev,
+                          parameters=load_plant_parameters(args.params))
+    problems = spec.problems()
+    if problems:
+        raise UserError("; ".join(problems))
+    fmu = ensure_built(args.fmu_dir, [PLANT])[PLANT]
+    rows = synthetic_record(fmu, spec)
+    write_record(args.output, rows)
+    print(f"written: {args.output} ({len(rows)} samples, levels {list(levels)} V, "
+          f"{'encoder counts' if spec.quantize else 'ideal encoders'}, smoothing {spec.smooth})")
+    return 0
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    """``flexjoint identify``: fit, report, write the parameter file (and plots)."""
+    from flexjoint.identification.fit import identify
+    from flexjoint.identification.records import read_record
+    from flexjoint.identification.report import format_report, plot_fit, write_parameter_file
+    from flexjoint.progress import Progress
+
+    if args.smooth < 1:
+        raise UserError(f"--smooth: {args.smooth} must be >= 1 (1: no smoothing)")
+    if args.max_evaluations < 1:
+        raise UserError(f"--max-evaluations: {args.max_evaluations} must be >= 1")
+    known = load_plant_parameters(args.params)
+    record = read_record(args.data)
+    started = time.perf_counter()
+    with Progress(EXPECTED_SIMULATIONS, "identify") as progress:
+        ident = identify(record, known, args.smooth, args.max_evaluations,
+                         progress_callback(progress))
+    report = format_report(ident, time.perf_counter() - started)
+    print(report)
+    if not ident.fit.converged:
+        print(f"flexjoint identify: the fit did not converge within {args.max_evaluations} "
+              "evaluations per stage; no parameter file written", file=sys.stderr)
+        return _NOT_CONVERGED
+    output = args.output or args.data.with_name(f"{args.data.stem}_params.toml")
+    write_parameter_file(output, ident, report)
+    print(f"written: {output}")
+    if args.plot is not None:
+        for path in plot_fit(args.plot, ident):
+            print(f"written: {path}")
+    return 0
+
+
+def progress_callback(progress: Any) -> Callable[[], None]:
+    """A callback advancing a progress display per simulation (every 25 off a terminal).
+
+    Parameters
+    ----------
+    progress : Progress
+        The display.
+
+    Returns
+    -------
+    callable
+        To be called after each simulation.
+    """
+    count = [0]
+
+    def advance() -> None:
+        count[0] += 1
+        if progress.interactive:
+            progress.advance(f"simulation {count[0]}")
+        elif count[0] % 25 == 0:
+            progress.advance(f"{count[0]} simulations", count=25)
+
+    return advance

@@ -1,0 +1,255 @@
+"""The identification's report: a table, the identifiability statement, the TOML file, plots.
+
+The TOML file is a parameter file of DESIGN.md (``[FlexibleJointPlant]`` with the five
+estimates, and the known parameters that differ from the defaults), so ``flexjoint build
+--params`` bakes it into the plant FMU.  The report (estimates, standard errors, RMS errors,
+correlations) heads it as comments: the build accepts only tables named after FMUs.
+The plots follow Figs. 4 and 5 of the paper: measured and model speed of each joint, and
+the error.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from flexjoint.atomic import write_atomically, write_text_atomically
+from flexjoint.fmu.plant.parameters import DEFAULTS
+from flexjoint.identification.fit import EARLY, KNOWN_ERROR, Identification
+from flexjoint.identification.model import PRIORS, UNITS, UNKNOWN
+from flexjoint.params import format_toml
+
+__all__ = ["CORRELATED", "format_report", "identifiability", "parameter_tables", "plot_fit",
+           "write_parameter_file"]
+
+CORRELATED = 0.95
+"""|correlation| above which two estimates count as hardly separable."""
+POOR = 0.10
+"""Relative standard error above which an estimate counts as poorly determined."""
+_START_HEAVY = 3.0
+"""An estimate whose standard error grows this much without the start rests on the start."""
+_AMPLIFIED = 5.0
+"""An estimate that moves this many times the error of a known parameter depends on it."""
+
+
+def _levels(ident: Identification) -> list[float]:
+    """The distinct voltages held in the record, in order of appearance."""
+    seen: list[float] = []
+    for value in ident.record.e_a.tolist():
+        if value not in seen:
+            seen.append(value)
+    return seen
+
+
+def _relative(value: float, scale: float) -> float:
+    """``value / |scale|`` (inf where the scale is 0)."""
+    return abs(value) / abs(scale) if scale != 0 else math.inf
+
+
+def identifiability(ident: Identification) -> list[str]:
+    """Plain statements of what the data do not determine well, one line each.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    list of str
+        Empty when every estimate is well determined and no two are confounded.
+    """
+    est, std, corr = ident.fit.estimates, ident.fit.std_errors, ident.fit.correlation
+    lines = []
+    for a in range(len(UNKNOWN)):
+        for b in range(a + 1, len(UNKNOWN)):
+            rho = corr[a, b]
+            if math.isfinite(rho) and abs(rho) > CORRELATED:
+                lines.append(f"{UNKNOWN[a]} and {UNKNOWN[b]} are hardly separable: their "
+                             f"estimates correlate at {rho:+.4f}")
+    for name in UNKNOWN:
+        rel = _relative(std[name], est[name])
+        late = _relative(ident.late_std_errors[name], est[name])
+        if est[name] <= 1e-3 * std[name]:
+            lines.append(f"{name} sits at its bound 0: the data do not determine it, only "
+                         f"bound it (standard error {std[name]:.3g} {UNITS[name]})")
+            continue
+        if rel > 1.0:
+            lines.append(f"{name} is not identifiable from these data: standard error "
+                         f"{100 * rel:.0f} % of the estimate")
+        elif rel > POOR:
+            lines.append(f"{name} is poorly determined: standard error {100 * rel:.1f} %")
+        if math.isfinite(late) and late > _START_HEAVY * max(rel, 1e-300) and late > 0.01:
+            lines.append(f"{name} rests on the first {EARLY:g} s (the start-up transient): "
+                         f"its standard error is {100 * rel:.3g} % with it, {100 * late:.3g} % "
+                         "without it; it then depends on the known motor and inertia data "
+                         "being exact")
+    for name in UNKNOWN:
+        if est[name] <= 1e-3 * std[name]:
+            continue  # at its bound: relative changes mean nothing
+        worst = max(ident.sensitivity, key=lambda k: abs(ident.sensitivity[k][name]))
+        change = ident.sensitivity[worst][name]
+        if abs(change) > _AMPLIFIED * KNOWN_ERROR:
+            lines.append(f"{name} depends strongly on the known data: {100 * KNOWN_ERROR:g} % "
+                         f"more {worst} moves it by {100 * change:+.3g} %")
+    c1, f1 = UNKNOWN.index("C1"), UNKNOWN.index("f1")
+    if abs(corr[c1, f1]) > CORRELATED and len(_levels(ident)) < 3:
+        lines.append("at one constant voltage the data fix mainly f1 + C1 * omega1 (the "
+                     "steady torque balance); a test through several voltages separates C1 "
+                     "from f1 (flexjoint experiment --levels 8 15 22)")
+    return lines
+
+
+def format_report(ident: Identification, seconds: float | None = None) -> str:
+    """The report as text: data, table of both methods, RMS errors, correlations, statements.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+    seconds : float, optional
+        The identification's run time, printed when given.
+
+    Returns
+    -------
+    str
+    """
+    rec, fit = ident.record, ident.fit
+    levels = ", ".join(f"{v:g}" for v in _levels(ident))
+    status = "converged" if fit.converged else "DID NOT CONVERGE"
+    timing = f", {seconds:.1f} s" if seconds is not None else ""
+    lines = [
+        (f"data: {rec.source}: {len(rec.time)} samples every {rec.step * 1e3:g} ms "
+         f"({rec.time[-1] - rec.time[0]:g} s); e_a levels [V]: {levels}; smoothing: moving "
+         f"average of {ident.smooth}"),
+        "",
+        *_table(ident),
+        "",
+        (f"RMS tracking error: omega1 {fit.rms[0]:.6g} rad/s, omega2 {fit.rms[1]:.6g} rad/s "
+         "(output-error fit)"),
+        (f"output-error fit: {status} ({fit.message}); {fit.simulations} simulations"
+         f"{timing}"),
+        "",
+        "correlation of the estimates (output-error fit):",
+    ]
+    lines += _correlation_table(fit.correlation)
+    lines += ["", (f"change of the estimates [%] when a known parameter is "
+                   f"{100 * KNOWN_ERROR:g} % higher (linearised refit):")]
+    lines += _sensitivity_table(ident.sensitivity)
+    statements = identifiability(ident)
+    lines += ["", "identifiability:"] + [f"- {s}" for s in statements or
+                                         ["every estimate is well determined"]]
+    return "\n".join(lines)
+
+
+def _table(ident: Identification) -> list[str]:
+    """Rows: prior, RLS estimate and its SE, fit estimate, its SE, relative SE, SE without
+    the start-up."""
+    head = (f"{'':4}{'unit':>10} {'prior':>10} {'RLS (13-14)':>13} {'+-':>9} "
+            f"{'output-error':>13} {'std error':>10} {'rel. SE':>9} {'(w/o start)':>12}")
+    rows = [head]
+    fit = ident.fit
+    for name in UNKNOWN:
+        est, std = fit.estimates[name], fit.std_errors[name]
+        late = _relative(ident.late_std_errors[name], est)
+        rows.append(f"{name:4}{UNITS[name]:>10} {PRIORS[name]:10.4g} "
+                    f"{ident.rls.estimates[name]:13.6g} {ident.rls.std_errors[name]:9.2g} "
+                    f"{est:13.6g} {std:10.3g} {100 * _relative(std, est):8.3g}% "
+                    f"{100 * late:11.3g}%")
+    return rows
+
+
+def _correlation_table(corr: np.ndarray) -> list[str]:
+    """The correlation matrix with parameter names."""
+    rows = ["      " + "".join(f"{name:>9}" for name in UNKNOWN)]
+    for name, row in zip(UNKNOWN, corr, strict=True):
+        rows.append(f"{name:6}" + "".join(f"{value:9.4f}" for value in row))
+    return rows
+
+
+def _sensitivity_table(sensitivity: dict[str, dict[str, float]]) -> list[str]:
+    """Rows: unknowns; columns: known parameters; entries in percent."""
+    names = list(sensitivity)
+    rows = ["      " + "".join(f"{name:>10}" for name in names)]
+    for unknown in UNKNOWN:
+        rows.append(f"{unknown:6}" + "".join(f"{100 * sensitivity[k][unknown]:10.3g}"
+                                             for k in names))
+    return rows
+
+
+def parameter_tables(ident: Identification) -> dict[str, dict[str, float]]:
+    """The parameter file's tables: the estimates and the known values that are not defaults.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    dict
+        ``{"FlexibleJointPlant": {name: value}}``.
+    """
+    known = {k: v for k, v in ident.known.items() if v != DEFAULTS[k].value}
+    return {"FlexibleJointPlant": {**known, **ident.fit.estimates}}
+
+
+def write_parameter_file(path: Path, ident: Identification, report: str) -> Path:
+    """Write the TOML parameter file (the report as comments above it), atomically.
+
+    Parameters
+    ----------
+    path : Path
+        The file; its folder is created.
+    ident : Identification
+        A converged result.
+    report : str
+        The text of :func:`format_report`.
+
+    Returns
+    -------
+    Path
+    """
+    header = ("Parameters identified by flexjoint identify (output-error fit; the report "
+              "follows).\n\n" + report + "\n")
+    return write_text_atomically(path, format_toml(parameter_tables(ident), header=header))
+
+
+def plot_fit(folder: Path, ident: Identification) -> list[Path]:
+    """Figs. 4 and 5: measured and model speed of each joint (a) and the error (b), as PNG.
+
+    Parameters
+    ----------
+    folder : Path
+        Where to write ``fig4_joint1.png`` and ``fig5_joint2.png``.
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    list of Path
+    """
+    from matplotlib.figure import Figure
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rec, model = ident.record, ident.fit.model_speeds
+    paths = []
+    for j, (name, label) in enumerate((("fig4_joint1", "joint I"), ("fig5_joint2", "joint II"))):
+        fig = Figure(figsize=(8, 6), layout="constrained")
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        top.plot(rec.time, rec.speeds[:, j], label="measured", lw=1.0)
+        top.plot(rec.time, model[:, j], "--", label="model (fit)", lw=1.0)
+        top.set_ylabel(f"speed of {label} [rad/s]")
+        top.set_title(f"(a) tracking, {label}; RMS error {ident.fit.rms[j]:.3g} rad/s")
+        top.legend()
+        bottom.plot(rec.time, model[:, j] - rec.speeds[:, j], lw=0.8)
+        bottom.set_ylabel("model - measured [rad/s]")
+        bottom.set_xlabel("time [s]")
+        bottom.set_title("(b) tracking error")
+        paths.append(folder / f"{name}.png")
+        write_atomically(paths[-1], lambda partial, fig=fig: fig.savefig(
+            partial, format="png", dpi=110))
+    return paths

@@ -1,0 +1,229 @@
+"""Running a scenario: each run as one master simulation, then its metrics.
+
+This is the scenario layer between a checked :class:`~flexjoint.scenarios.schema.Scenario` and the
+:class:`~flexjoint.cosim.master.Master`: it turns each run into an
+:class:`~flexjoint.cosim.master.Experiment` (the FMU files, the wiring, the events, and for an
+open-loop run the constant voltage of ``plant_src.core.steady_state_voltage``), runs it and
+measures it.  One master serves every run, so each FMU is extracted once.
+
+For a tuner: :func:`prepare` once, then for each candidate ``run_scenario(scenario, infos,
+master, parameters={"controller.Kp0": ...})`` on one long-lived :class:`Master` (its
+instances are reset, not rebuilt), or :func:`experiment_for` and ``master.simulate`` for a
+single run, measured with :func:`run_metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexjoint.build import ensure_built
+from flexjoint.cosim.master import Experiment, Master, SimulationError
+from flexjoint.errors import UserError
+from flexjoint.scenarios.checks import FmuInfo, buildable_models, check_against_fmus
+from flexjoint.scenarios.metrics import response_metrics
+from flexjoint.scenarios.schema import Run, Scenario, load_scenario
+
+__all__ = ["CONTROLLER_INSTANCE", "RunResult", "experiment_for", "metrics_document",
+           "prepare", "run_metrics", "run_scenario"]
+
+CONTROLLER_INSTANCE = "controller"
+"""The instance whose model ``metrics.json`` reports as a run's ``controller``."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One finished run: its spec, the recorded rows (time first) and its metrics."""
+
+    run: Run
+    controller: str | None
+    rows: np.ndarray
+    metrics: dict[str, float | None]
+
+
+def prepare(paths: Iterable[str | Path], fmu_dir: Path
+            ) -> list[tuple[Scenario, dict[str, dict[str, FmuInfo]]]]:
+    """Load and check scenario files, building the FMUs they use when missing or outdated.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        Scenario files.
+    fmu_dir : Path
+        The FMU folder.
+
+    Returns
+    -------
+    list of (Scenario, dict)
+        Each scenario with its runs' FMUs (run -> instance -> FmuInfo).
+
+    Raises
+    ------
+    UserError
+        Every problem of every file, on one line; nothing is run or written.
+    """
+    scenarios = [load_scenario(path) for path in paths]
+    ensure_built(Path(fmu_dir), buildable_models(scenarios))
+    prepared, problems = [], []
+    for scenario in scenarios:
+        infos, found = check_against_fmus(scenario, Path(fmu_dir))
+        prepared.append((scenario, infos))
+        problems += found
+    if problems:
+        raise UserError("; ".join(problems))
+    return prepared
+
+
+def experiment_for(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
+                   ordering: str | None = None,
+                   parameters: Mapping[str, float] | None = None) -> Experiment:
+    """The master's experiment for one run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The checked scenario.
+    run : Run
+        One of its runs.
+    infos : mapping
+        Instance -> FmuInfo of this run.
+    ordering : str, optional
+        Overrides the scenario's ordering.
+    parameters : mapping, optional
+        ``instance.variable`` -> value (SI) on top of the run's, applied where this run's
+        FMU has the variable (a tuner's candidate: ``controller.Kp0``).
+
+    Returns
+    -------
+    Experiment
+    """
+    inputs = dict(run.inputs)
+    extra = {k: v for k, v in (parameters or {}).items() if _exists(k, infos)}
+    if run.steady_state_input:
+        inputs[run.steady_state_input] = _steady_state_value(
+            scenario, run, infos, {**run.parameters, **extra})
+    return Experiment(
+        instances={name: info.path for name, info in infos.items()},
+        connections=run.connections, parameters={**run.parameters, **extra}, inputs=inputs,
+        steps=run.steps, noises=run.noises, start_time=scenario.start_time,
+        stop_time=scenario.stop_time, step_size=scenario.step_size,
+        ordering=ordering or scenario.ordering, record=_record(scenario, infos))
+
+
+def run_scenario(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
+                 master: Master, ordering: str | None = None,
+                 on_run: Callable[[RunResult], Any] | None = None,
+                 parameters: Mapping[str, float] | None = None) -> list[RunResult]:
+    """Run every run of a scenario on ``master`` and measure it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A checked scenario.
+    infos : mapping
+        Run -> instance -> FmuInfo, from :func:`prepare`.
+    master : Master
+        The master (it keeps the FMUs loaded for the next call).
+    ordering : str, optional
+        Overrides the scenario's ordering.
+    on_run : callable, optional
+        Called with each finished run (progress display).
+    parameters : mapping, optional
+        Overrides for every run, see :func:`experiment_for`.
+
+    Returns
+    -------
+    list of RunResult
+
+    Raises
+    ------
+    UserError
+        An FMU refused a call; the message names the file, the run and the FMU's log.
+    """
+    results = []
+    for run in scenario.runs:
+        experiment = experiment_for(scenario, run, infos[run.name], ordering, parameters)
+        try:
+            rows = master.simulate(experiment)
+        except (SimulationError, ValueError) as exc:  # ValueError: a check missed a case
+            raise UserError(f"{scenario.source}: runs.{run.name}: {exc}") from None
+        controller = infos[run.name].get(CONTROLLER_INSTANCE)
+        result = RunResult(run, controller.model_name if controller else None, rows,
+                           run_metrics(scenario, run, rows))
+        results.append(result)
+        if on_run is not None:
+            on_run(result)
+    return results
+
+
+def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray) -> dict[str, float | None]:
+    """The metrics of one run (empty when the scenario names no ``[metrics] output``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its setpoint and metrics output).
+    run : Run
+        The run (its events).
+    rows : numpy.ndarray
+        The run's recorded rows.
+
+    Returns
+    -------
+    dict
+        See :func:`flexjoint.scenarios.metrics.response_metrics`.
+    """
+    if scenario.metrics_output is None or scenario.setpoint is None:
+        return {}
+    return response_metrics(rows["time"], rows[scenario.metrics_output],
+                            scenario.setpoint.value, run.first_event(), run.noise_start())
+
+
+def metrics_document(scenario: Scenario, results: Iterable[RunResult]) -> dict[str, Any]:
+    """``metrics.json`` of DESIGN.md: ``{"scenario": NAME, "runs": {RUN: {...}}}``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    results : iterable of RunResult
+        Its finished runs.
+
+    Returns
+    -------
+    dict
+        JSON-ready; a missing time is None (``null``).
+    """
+    return {"scenario": scenario.name,
+            "runs": {r.run.name: {"controller": r.controller, **r.metrics} for r in results}}
+
+
+def _record(scenario: Scenario, infos: Mapping[str, FmuInfo]) -> list[str] | None:
+    if scenario.record is None:
+        return None
+    names = [name for name in scenario.record if _exists(name, infos)]
+    if scenario.metrics_output and scenario.metrics_output not in names:
+        names.append(scenario.metrics_output)
+    return names
+
+
+def _exists(name: str, infos: Mapping[str, FmuInfo]) -> bool:
+    instance, _, variable = name.partition(".")
+    return instance in infos and variable in infos[instance].variables
+
+
+def _steady_state_value(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
+                        parameters: Mapping[str, float]) -> float:
+    """The constant plant voltage giving the setpoint speed in steady state (plant_src), for
+    the plant with ``parameters`` (``instance.variable`` -> value) over its start values."""
+    from flexjoint.fmu.plant.core import steady_state_voltage
+
+    instance = run.steady_state_input.partition(".")[0]
+    params = infos[instance].start_values()
+    params.update({k.partition(".")[2]: v for k, v in parameters.items()
+                   if k.partition(".")[0] == instance})
+    return steady_state_voltage(params, scenario.setpoint.value)

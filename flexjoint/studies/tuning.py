@@ -1,0 +1,279 @@
+"""Controller tuning by global optimisation (scipy's differential evolution), the same for both.
+
+The cost of a candidate is summed over tuning cases (a setpoint step from rest, optionally a
+load step later), each simulated with :mod:`flexjoint.fmu.loop.closed_loop` (the gauss-seidel loop of
+the FMUs, without FMI):
+
+``J = ITAE + settling_time_s + 0.5 * overshoot_pct``
+``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
+``    + NOISE_WEIGHT * rms_deviation_pct``  (cases with noise on the measured speed, RMS
+after it starts; ``+ 100 * (rms_deviation_pct - limit)`` above a limit, if one is set)
+
+where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
+the times and percentages are those of :mod:`flexjoint.scenarios.metrics` (a response that never
+settles costs ``UNSETTLED`` seconds).  So the tuner trades speed (ITAE, settling) against
+overshoot and against the disturbance's peak and duration.  Both controllers get the same
+budget (population, generations, seed): the PID baseline is the best fixed-gain PID this
+search finds, not a straw man.
+
+Robust tuning (``plants``) charges a candidate the worst (or a high percentile) of that cost
+over a fixed set of sampled plants instead of the nominal one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import differential_evolution
+from scipy.stats import qmc
+
+from flexjoint.cosim.events import first_step_at
+from flexjoint.fmu.loop.closed_loop import ClosedLoop
+from flexjoint.scenarios.metrics import response_metrics
+
+__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms", "TuningCase", "TuningResult", "case_cost",
+           "robust_cost", "simulate_loop", "tune"]
+
+UNSETTLED = 10.0
+"""Seconds charged for a settling or recovery time that does not exist within the run."""
+
+BOUNDS: dict[str, dict[str, tuple[float, float]]] = {
+    "PID": {"Kp0": (0.0, 5.0), "Ki0": (0.0, 200.0), "Kd0": (0.0, 0.2),
+            "k_sync": (0.0, 5.0), "tau_de": (0.0, 0.05)},
+}
+BOUNDS["FuzzyPID"] = {**BOUNDS["PID"], "q_e": (0.0, 1.0), "q_de": (0.0, 0.05),
+                      "s_Kp": (-2.0, 2.0), "s_Ki": (-100.0, 100.0), "s_Kd": (-0.1, 0.1)}
+"""The search box of each controller's parameters (SI, as in the FMUs)."""
+
+NOISE_WEIGHT = 1.0
+"""Weight of the RMS deviation (%) under measurement noise in the cost."""
+
+LIMIT_PENALTY = 100.0
+"""Cost of each percent of RMS deviation above a limit (:class:`NoiseTerms`)."""
+
+PID_EQUIVALENT = {"s_Kp": 0.0, "s_Ki": 0.0, "s_Kd": 0.0}
+"""With these scales the fuzzy PID's gains stay at Kp0, Ki0, Kd0: it is the PID."""
+
+FIXED = {"u_max": 24.0}
+"""Parameters the tuner does not search."""
+
+LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")
+"""The signals :func:`simulate_loop` records, after ``time``."""
+
+
+@dataclass(frozen=True)
+class TuningCase:
+    """One experiment of the cost: a setpoint step from rest, optional load steps and noise
+    on the measured speed of joint II (one sample per step)."""
+
+    omega_ref: float
+    stop_time: float
+    h: float = 0.005
+    disturbances: tuple[tuple[float, float], ...] = ()
+    plant_params: Mapping[str, float] = field(default_factory=dict)
+    measurement_noise: np.ndarray | None = None
+    noise_start: float | None = None
+    controller_params: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """The best parameters found, their cost, and the evaluations spent."""
+
+    controller: str
+    params: dict[str, float]
+    cost: float
+    evaluations: int
+
+
+@dataclass(frozen=True)
+class NoiseTerms:
+    """How the cost charges the RMS deviation (%) under measurement noise.
+
+    ``weight`` multiplies it; ``limit``, when given, is a requirement: every percent above
+    it costs :data:`LIMIT_PENALTY` more (the start point of ``--start-from`` a PID that meets
+    it keeps the search feasible).
+    """
+
+    weight: float = NOISE_WEIGHT
+    limit: float | None = None
+
+    def cost(self, rms_pct: float) -> float:
+        """The noise part of a case's cost."""
+        excess = 0.0 if self.limit is None else max(0.0, rms_pct - self.limit)
+        return self.weight * rms_pct + LIMIT_PENALTY * excess
+
+
+def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
+              noise: NoiseTerms = NoiseTerms()) -> float:
+    """The documented cost of one case for one parameter set (lower is better)."""
+    loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
+                      case.plant_params)
+    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
+                         case.measurement_noise)
+    t, y = rows["time"], rows["omega2"]
+    if not np.all(np.isfinite(y)):
+        return math.inf
+    load_step = min((when for when, _ in case.disturbances), default=None)
+    first_event = min((w for w in (load_step, case.noise_start) if w is not None), default=None)
+    m = response_metrics(t, y, case.omega_ref, disturbance=first_event, noise=case.noise_start)
+    step = t < first_event - 1e-9 if first_event is not None else np.ones(len(t), bool)
+    itae = float(np.sum(t[step] * np.abs(case.omega_ref - y[step]))) * case.h / abs(case.omega_ref)
+    cost = itae + 0.5 * m["overshoot_pct"] + _time(m["settling_time_s"])
+    if load_step is not None:
+        cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
+    if case.noise_start is not None:
+        cost += noise.cost(m["rms_deviation_pct"])
+    return cost
+
+
+def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
+         maxiter: int = 40, seed: int = 1,
+         progress: Callable[[int, float], None] | None = None,
+         plants: Sequence[Mapping[str, float]] | None = None, percentile: float = 100.0,
+         workers: int = 1, noise: NoiseTerms = NoiseTerms(),
+         start_points: Sequence[Mapping[str, float]] = ()) -> TuningResult:
+    """Search the controller's parameters in :data:`BOUNDS` by differential evolution.
+
+    Parameters
+    ----------
+    controller : {"FuzzyPID", "PID"}
+    cases : sequence of TuningCase
+        The experiments whose costs are summed.
+    population, maxiter, seed : int
+        Members of the population (the same absolute number whatever the number of
+        parameters, so both controllers get the same evaluations), generations, seed.
+    progress : callable, optional
+        Called after each generation with (generation, best cost).
+    plants : sequence of mappings, optional
+        Robust tuning: plant parameter sets (name -> SI value, over each case's own).  The
+        cost of a candidate is then the ``percentile`` of its summed case cost over these
+        plants (100: the worst plant), and the population is updated once per generation
+        (so ``workers`` does not change the result).
+    percentile : float
+        See ``plants``.
+    workers : int
+        Processes evaluating candidates in parallel (robust tuning only).
+    noise : NoiseTerms
+        Weight of the RMS deviation under noise, and an optional limit on it.
+    start_points : sequence of mappings
+        Parameter sets put into the initial population in place of its first members (a
+        PID's parameters given to the fuzzy PID start it from the equivalent fuzzy PID, see
+        :data:`PID_EQUIVALENT`); differential evolution keeps the best member, so the result
+        costs no more than any of them.
+
+    Returns
+    -------
+    TuningResult
+    """
+    names = list(BOUNDS[controller])
+    objective = _Objective(controller, tuple(names), tuple(cases),
+                           None if plants is None else tuple(dict(p) for p in plants),
+                           percentile, noise)
+    generation = [0]
+
+    def callback(intermediate_result) -> None:
+        generation[0] += 1
+        if progress is not None:
+            progress(generation[0], float(intermediate_result.fun))
+
+    bounds = np.array([BOUNDS[controller][n] for n in names])
+    unit = qmc.LatinHypercube(d=len(names), seed=seed).random(population)
+    initial = bounds[:, 0] + unit * (bounds[:, 1] - bounds[:, 0])
+    for row, point in enumerate(start_points[:population]):
+        given = {**(PID_EQUIVALENT if controller == "FuzzyPID" else {}), **point}
+        initial[row] = [np.clip(given.get(n, initial[row][k]), *bounds[k])
+                        for k, n in enumerate(names)]
+    robust = {} if plants is None else {"updating": "deferred", "workers": max(1, workers)}
+    result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
+                                    seed=seed, tol=1e-10, polish=False, callback=callback,
+                                    **robust)
+    best = {**FIXED, **cases[0].controller_params, **dict(zip(names, result.x.tolist()))}
+    return TuningResult(controller, best, float(result.fun), int(result.nfev))
+
+
+@dataclass(frozen=True)
+class _Objective:
+    """The cost of a parameter vector (picklable, for parallel evaluation)."""
+
+    controller: str
+    names: tuple[str, ...]
+    cases: tuple[TuningCase, ...]
+    plants: tuple[dict[str, float], ...] | None
+    percentile: float
+    noise: NoiseTerms
+
+    def __call__(self, vector: np.ndarray) -> float:
+        params = dict(zip(self.names, vector.tolist()))
+        if self.plants is None:
+            return sum(case_cost(self.controller, params, case, self.noise)
+                       for case in self.cases)
+        return robust_cost(self.controller, params, self.cases, self.plants, self.percentile,
+                           self.noise)
+
+
+def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[TuningCase],
+                plants: Sequence[Mapping[str, float]], percentile: float = 100.0,
+                noise: NoiseTerms = NoiseTerms()) -> float:
+    """The ``percentile`` (100: the worst) over ``plants`` of the summed cost of ``cases``.
+
+    Each plant's parameters go over each case's own plant parameters.  A plant whose
+    response is not finite makes the cost infinite, whatever the percentile.
+    """
+    costs = [sum(case_cost(controller, params, dataclasses.replace(
+        case, plant_params={**case.plant_params, **plant}), noise) for case in cases)
+        for plant in plants]
+    if any(math.isinf(c) for c in costs):
+        return math.inf
+    return float(np.percentile(costs, percentile))
+
+
+def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,
+                  disturbances: Sequence[tuple[float, float]] = (),
+                  measurement_noise: np.ndarray | None = None) -> np.ndarray:
+    """Run the core loop from rest; return a structured array ``time`` + :data:`LOOP_RECORD`.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Reset before the run.
+    omega_ref : float
+        Setpoint of joint II (rad/s), held from t = 0.
+    stop_time, h : float
+        Length of the run and communication step (s).
+    disturbances : sequence of (time, tau_d2)
+        Steps of ``tau_d2``, each from the first step at or after its time (the master's rule,
+        :func:`flexjoint.cosim.events.first_step_at`).
+    measurement_noise : ndarray, optional
+        Added to the speed of joint II that the controller sees, one value per step.
+
+    Returns
+    -------
+    ndarray
+        Row k holds the plant at ``t_k = k h`` and the command and gains computed at ``t_k``
+        (applied on ``[t_k, t_k + h)``; the last row repeats them).  The master records that
+        command one row later, with the plant state it produced.
+    """
+    loop.reset()
+    steps = round(stop_time / h)
+    tau = np.zeros(steps)
+    for when, value in sorted(disturbances):
+        tau[first_step_at(when, 0.0, h):] = value
+    e_a, gains = 0.0, (0.0,) * 6
+    rows = []
+    for k in range(steps + 1):
+        _, omega1, _, omega2, _ = loop.plant.state_list()
+        if k < steps:
+            seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
+            out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
+            e_a, gains = out.e_a, out.gains
+        rows.append((k * h, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
+    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])
+
+
+def _time(value: float | None) -> float:
+    return UNSETTLED if value is None else value
