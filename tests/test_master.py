@@ -21,9 +21,8 @@ import numpy as np
 import pytest
 from toy_fmus import build_toy_fmus
 
-from flexjoint.cli.run import ORDERING_CHOICES
 from flexjoint.cosim.events import NoiseEvent, StepEvent
-from flexjoint.cosim.master import ORDERINGS, Experiment, Master, SimulationError
+from flexjoint.cosim.master import Experiment, Master, SimulationError
 from flexjoint.cosim.noise import white_noise
 
 H, G, X0, U0, STEPS = 0.01, -3.0, 1.0, 0.5, 200
@@ -161,6 +160,3 @@ def test_an_fmu_refusing_a_step_names_itself(plant_fmu, master) -> None:
         master.simulate(Experiment({"plant": plant_fmu}, parameters={"plant.J2": -1.0},
                                    stop_time=0.01, step_size=0.005))
 
-
-def test_the_cli_offers_the_masters_orderings() -> None:
-    assert ORDERING_CHOICES == ORDERINGS

@@ -33,11 +33,11 @@ from fmpy.fmi1 import FMICallException
 
 from flexjoint.cosim.events import NoiseEvent, StepEvent, whole_steps
 from flexjoint.cosim.fmi_host import ExtractedFmu, FmuInstance
-from flexjoint.cosim.stepping import OK_STATUS, SimulationError, StepPlan, refusal, split_name
+from flexjoint.cosim.names import ORDERINGS, split_name
+from flexjoint.cosim.stepping import OK_STATUS, SimulationError, StepPlan, refusal
 
 __all__ = ["ORDERINGS", "Experiment", "Master", "SimulationError", "refusal", "split_name"]
 
-ORDERINGS = ("gauss-seidel", "jacobi")
 
 
 @dataclass(frozen=True)

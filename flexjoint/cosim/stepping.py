@@ -19,11 +19,12 @@ from fmpy.fmi1 import FMICallException
 
 from flexjoint.cosim.events import input_schedule
 from flexjoint.cosim.fmi_host import FmuInstance
+from flexjoint.cosim.names import split_name
 
 if TYPE_CHECKING:
     from flexjoint.cosim.master import Experiment
 
-__all__ = ["OK_STATUS", "SimulationError", "StepPlan", "refusal", "split_name"]
+__all__ = ["OK_STATUS", "SimulationError", "StepPlan", "refusal"]
 
 OK_STATUS = 1
 """The highest FMI status that is not a refusal (fmi2Warning)."""
@@ -31,14 +32,6 @@ OK_STATUS = 1
 
 class SimulationError(RuntimeError):
     """An FMU refused a call; the message names the instance, the time and what it logged."""
-
-
-def split_name(name: str) -> tuple[str, str]:
-    """Split ``instance.variable`` at its first dot (a variable name may hold dots)."""
-    instance, dot, variable = name.partition(".")
-    if not dot or not instance or not variable:
-        raise ValueError(f"'{name}' is not of the form instance.variable")
-    return instance, variable
 
 
 def refusal(name: str, instance: FmuInstance, time: float, what: object) -> str:

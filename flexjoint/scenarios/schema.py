@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from flexjoint.cosim.events import NoiseEvent, StepEvent, whole_steps
-from flexjoint.cosim.master import ORDERINGS
+from flexjoint.cosim.names import ORDERINGS
 from flexjoint.errors import MAX_STEPS, UserError
 from flexjoint.params import read_toml
 from flexjoint.scenarios.metrics import METRIC_NAMES

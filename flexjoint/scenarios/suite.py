@@ -1,0 +1,171 @@
+"""Check, run and write a set of scenario files: the library behind ``flexjoint run``.
+
+:func:`run_scenarios` checks every file (building the FMUs they use when missing or outdated)
+before anything runs, then runs each scenario on one master and writes its output folder
+(``RUN.csv`` per run, ``metrics.json``, PNG plots).  :func:`read_results` reads such a folder
+back; :func:`format_table` is the comparison table the command prints.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexjoint.build import FMU_DIR
+from flexjoint.errors import UserError
+from flexjoint.scenarios.metrics import METRIC_NAMES
+from flexjoint.scenarios.runner import RunResult
+from flexjoint.scenarios.schema import Scenario
+
+__all__ = ["RESULTS_DIR", "SavedResults", "ScenarioResult", "format_table", "read_results",
+           "run_scenarios"]
+
+RESULTS_DIR = Path("results")
+"""Where ``flexjoint run`` writes by default: ``results/`` in the current directory."""
+HEADINGS = {"overshoot_pct": "overshoot %", "rise_time_s": "rise s",
+            "settling_time_s": "settling s", "steady_state_error_pct": "ss error %",
+            "iae": "IAE rad", "recovery_time_s": "recovery s",
+            "max_deviation_pct": "max dev %", "rms_deviation_pct": "rms dev %"}
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    """One scenario that ran: the scenario, its runs and the folder it was written to."""
+
+    scenario: Scenario
+    runs: list[RunResult]
+    folder: Path
+
+    def run(self, name: str) -> RunResult:
+        """The result of the run called ``name``."""
+        for result in self.runs:
+            if result.run.name == name:
+                return result
+        raise KeyError(f"{self.scenario.name}: no run {name!r} "
+                       f"(runs: {', '.join(r.run.name for r in self.runs)})")
+
+
+@dataclass(frozen=True)
+class SavedResults:
+    """A scenario's output folder read back: ``metrics.json`` and each run's CSV."""
+
+    metrics: dict[str, Any]
+    runs: dict[str, np.ndarray]
+    """Run name -> structured array with ``time`` first, columns ``instance.variable``."""
+
+
+def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_DIR,
+                  ordering: str | None = None, fmu_dir: str | Path = FMU_DIR
+                  ) -> list[ScenarioResult]:
+    """Check, run and write scenarios; the library function behind ``flexjoint run``.
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        Scenario files; all are checked before any runs.
+    output_dir : Path
+        Each scenario writes ``output_dir/<name>/``.
+    ordering : str, optional
+        Overrides the scenarios' ordering.
+    fmu_dir : Path
+        Where the FMUs are built.
+
+    Returns
+    -------
+    list of ScenarioResult
+        One per file, in the order given.
+
+    Raises
+    ------
+    UserError
+        A bad scenario (before anything runs) or an FMU that refused a call (that
+        scenario's folder is not written).
+    """
+    from flexjoint.cosim.master import Master
+    from flexjoint.progress import Progress
+    from flexjoint.scenarios.outputs import write_results
+    from flexjoint.scenarios.runner import prepare, run_scenario
+
+    prepared = prepare(paths, Path(fmu_dir))
+    done = []
+    total = sum(len(s.runs) for s, _ in prepared)
+    with Master() as master, Progress(total, "run") as progress:
+        for scenario, infos in prepared:
+            results = run_scenario(
+                scenario, infos, master, ordering,
+                on_run=lambda r, s=scenario: progress.advance(f"{s.name}/{r.run.name}"))
+            folder = Path(output_dir) / scenario.name
+            write_results(folder, scenario, results)
+            done.append(ScenarioResult(scenario, results, folder))
+    return done
+
+
+def read_results(folder: str | Path) -> SavedResults:
+    """Read an output folder of :func:`run_scenarios` (``metrics.json`` and the runs' CSVs).
+
+    Parameters
+    ----------
+    folder : str or Path
+        ``DIR/<scenario name>/`` as ``flexjoint run -o DIR`` wrote it.
+
+    Returns
+    -------
+    SavedResults
+
+    Raises
+    ------
+    UserError
+        When the folder holds no ``metrics.json``.
+    """
+    from fmpy.util import read_csv
+
+    folder = Path(folder)
+    try:
+        metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{folder}: no metrics.json (not a folder written by flexjoint run)")
+    runs = {name: read_csv(str(folder / f"{name}.csv")) for name in metrics["runs"]}
+    return SavedResults(metrics, runs)
+
+
+def format_table(scenario: Scenario, results: Sequence[RunResult]) -> str:
+    """The comparison table: one row per run, one column per metric, paper's figure in ().
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its name and description head the table).
+    results : sequence of RunResult
+        Its runs.
+
+    Returns
+    -------
+    str
+    """
+    columns = [m for m in METRIC_NAMES if any(m in r.metrics for r in results)]
+    rows = [["run", "controller", *(HEADINGS[m] for m in columns)]]
+    for result in results:
+        cells = [_cell(result.metrics.get(m), result.run.paper.get(m)) if m in result.metrics
+                 else "" for m in columns]
+        rows.append([result.run.name, result.controller or "-", *cells])
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = [f"{scenario.name}: {scenario.description}".rstrip(": ")]
+    for number, row in enumerate(rows):
+        lines.append("  ".join(cell.ljust(w) if i < 2 else cell.rjust(w)
+                               for i, (cell, w) in enumerate(zip(row, widths))))
+        if number == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    if any(r.run.paper for r in results):
+        lines.append("(in brackets: the paper's figure, section 5)")
+    return "\n".join(lines)
+
+
+def _cell(ours: float | None, paper: float | None) -> str:
+    text = "never" if ours is None or not math.isfinite(ours) else f"{ours:.3g}"
+    return f"{text} ({paper:g})" if paper is not None else text
