@@ -1,16 +1,16 @@
-"""Every row of the README's "Bad input and what you get" table, fed for real.
+"""Every row of the table in ``docs/bad-inputs.md`` ("Bad input and what you get"), fed for real.
 
 One parametrized case per row, under the row's id: a scenario, a parameter file, a CSV or
 command-line arguments through ``flexjoint.cli.main`` (exit status, the one-line message
 naming the file and key, nothing written), or an FMI call on a built FMU (the status and
-the logged reason).  ``test_the_readme_table_lists_exactly_these_cases`` holds the table and
+the logged reason).  ``test_the_docs_table_lists_exactly_these_cases`` holds the table and
 this file to the same ids.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,7 +22,7 @@ from flexjoint.cli.main import main
 from flexjoint.cosim.fmi_host import ExtractedFmu, FmuInstance
 
 ROOT = Path(__file__).resolve().parents[1]
-README_SECTION = "## Bad input and what you get"
+PAGE = ROOT / "docs" / "bad-inputs.md"
 DISCARD = 2  # fmi2Discard, as fmpy's FMICallException.status
 
 # --- scenarios: `flexjoint run FILE` -------------------------------------------------------
@@ -584,25 +584,23 @@ def test_bad_fmu_call(extracted, case) -> None:
         instance.slave.freeInstance()
 
 
-# --- the README table and this file ---------------------------------------------------------
+# --- the table in docs/bad-inputs.md and this file ------------------------------------------
 
 ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, CLI_CASES, FMU_CASES)
 
 
-def readme_ids() -> list[str]:
-    """The ids (first column) of the table under :data:`README_SECTION`."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert README_SECTION + "\n" in text, f"no section {README_SECTION!r} in README.md"
-    section = text.split(README_SECTION + "\n", 1)[1]
-    section = re.split(r"^#{1,6} ", section, maxsplit=1, flags=re.MULTILINE)[0]
-    rows = [line for line in section.splitlines() if line.startswith("|")]
+def table_ids() -> list[str]:
+    """The ids (first column) of the first table of :data:`PAGE`."""
+    lines = PAGE.read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    rows = list(itertools.takewhile(lambda line: line.startswith("|"), lines[start:]))
     assert rows[0].replace(" ", "").startswith("|id|input|commandorcall|whatyouget|"), rows[0]
     return [row.split("|")[1].strip().strip("`") for row in rows[2:]]
 
 
-def test_the_readme_table_lists_exactly_these_cases() -> None:
-    ids = readme_ids()
-    assert len(ids) == len(set(ids)), "an id appears twice in the README table"
+def test_the_docs_table_lists_exactly_these_cases() -> None:
+    ids = table_ids()
+    assert len(ids) == len(set(ids)), "an id appears twice in the table"
     here = [case for cases in ALL_CASES for case in cases]
     assert len(here) == len(set(here)), "an id is used twice in this file"
     assert set(ids) - set(here) == set(), "rows without a test"
