@@ -185,9 +185,9 @@ def test_no_scenario_named_is_a_user_error(capsys) -> None:
     assert "--all" in capsys.readouterr().err
 
 
-def test_the_readme_schema_example_is_a_valid_scenario(tmp_path) -> None:
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Scenarios"):]
+def test_the_docs_schema_example_is_a_valid_scenario(tmp_path) -> None:
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+    section = text[text.index("## The schema"):]
     start = section.index("```toml") + len("```toml")
     example = section[start:section.index("```", start)]
     scenario = load_scenario(write(tmp_path, example, "readme.toml"))
