@@ -1,4 +1,4 @@
-"""Time of one identification of a 10 s record (issue 5: at most 20 s on this machine).
+"""Time of one identification of a 10 s record (target: at most 20 s).
 
 Builds the plant FMU into a temporary folder, records the paper's test on it with
 ``flexjoint experiment`` (22 V for 10 s at 5 ms, encoders, smoothing of order 4), and then

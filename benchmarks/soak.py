@@ -3,7 +3,7 @@
 Prints, per FMU: resident memory after a warm-up and after the cycles (growth in MB, and at
 half-way, to show a trend), open file descriptors before and after, and what is left in the
 temporary folder (the soak gives the process a private ``TMPDIR``, so anything left there
-is ours).  Target (issue 8): less than 5 MB growth over 1,000 cycles, nothing left behind.
+is ours).  Target: less than 5 MB growth over 1,000 cycles, nothing left behind.
 
 Run: ``python benchmarks/soak.py [CYCLES]`` (default 1000; 100 steps of 5 ms per cycle).
 """

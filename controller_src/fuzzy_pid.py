@@ -1,6 +1,6 @@
 """The fuzzy PID of section 4: Table 1's engine schedules the gains of the PID core.
 
-Gain schedule (eqs. 15-17, DESIGN.md): the fuzzy inputs are the speed deviation
+Gain schedule (eqs. 15-17, docs/controllers.md): the fuzzy inputs are the speed deviation
 ``d = omega2 - omega_ref = -e`` and its rate ``dd = -de`` (the rate the PID uses, filtered),
 quantised as ``x = clip(q_e*d, -3, 3)``, ``y = clip(q_de*dd, -3, 3)``; the engine's centre
 averages ``(y_Kp, y_Ki, y_Kd)`` on [-3, 3] (eq. 22) are scaled to ``dK = s_K*y_K``; the gains

@@ -1,4 +1,4 @@
-"""The discrete PID core shared by the ``PID`` and ``FuzzyPID`` controllers (DESIGN.md).
+"""The discrete PID core shared by the ``PID`` and ``FuzzyPID`` controllers (docs/controllers.md).
 
 A sample-and-hold controller: at the start of each communication step of length ``h`` it reads
 ``omega_ref``, ``omega2``, ``omega1`` and computes the voltage ``u`` held over the step.
@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 U_MAX = 24.0
-"""Default voltage limit (V), DESIGN.md."""
+"""Default voltage limit (V), the motor's 24 V."""
 
 PARAMETER_RULES: dict[str, str] = {
     "Kp0": "finite",

@@ -1,4 +1,4 @@
-"""Variable tables of the controller FMUs ``PID`` and ``FuzzyPID`` (DESIGN.md, "Controller FMUs").
+"""Variable tables of the controller FMUs ``PID`` and ``FuzzyPID`` (docs/fmus.md).
 
 Each row is a :class:`~flexjoint.fmu.variable_table.VariableRow`; the start values of the
 parameters are in ``PID_DEFAULTS`` and ``FUZZY_DEFAULTS``.  Gains act on the speed error in

@@ -6,7 +6,7 @@ __all__ = ["MAX_STEPS", "UserError"]
 
 MAX_STEPS = 10_000_000
 """The most communication steps one run of a command may have: its rows are held in memory
-(a longer run used to end in numpy's MemoryError, a traceback)."""
+(a longer run is refused as bad input instead of running out of memory)."""
 
 
 class UserError(Exception):

@@ -8,7 +8,7 @@ written on the joint side of the reducer (``omega0 = i_m * omega1``, eq. 3):
 * eqs. (5)-(8): ``J i_m**2 domega1/dt = Km i_m i - K (theta1 - theta2) - C1 omega1 + F1``;
 * eq. (9):  ``J2 domega2/dt = K (theta1 - theta2) - C2 omega2 + tau_d2 + F2``.
 
-Deviation from the paper, on purpose (DESIGN.md): eq. (8) and matrix A write the viscous
+Deviation from the paper, on purpose (docs/model.md): eq. (8) and matrix A write the viscous
 term of joint I as ``C1 omega1 / (J i_m)``; substituting eq. (7) into eq. (5) gives
 ``C1 omega1 / (J i_m**2)``, which is dimensionally consistent and used here.
 

@@ -4,7 +4,7 @@ This is the one file of plant defaults: the FMU, the build, the master, the
 identification and the tests read it.  K, C1, C2, f1 and f2 are the values the paper
 identified in section 3.  The paper gives no motor or inertia data (Table A1 only
 names them), so the others are representative values of a 24 V maxon RE 25 class
-motor and of small mass blocks, as fixed by DESIGN.md.
+motor and of small mass blocks (docs/model.md lists them with their sources).
 
 Only the Python standard library is used: this module runs inside the plant FMU.
 """
@@ -26,8 +26,8 @@ class Parameter(NamedTuple):
     source: str
 
 
-_MOTOR = "representative maxon RE 25 class motor (DESIGN.md; the paper gives no datasheet values)"
-_BLOCKS = "representative small mass block (DESIGN.md; the paper's CAD values are not given)"
+_MOTOR = "representative maxon RE 25 class motor (the paper gives no datasheet values)"
+_BLOCKS = "representative small mass block (the paper's CAD values are not given)"
 _IDENT = "identified in the paper, section 3"
 
 DEFAULTS: dict[str, Parameter] = {

@@ -1,4 +1,4 @@
-"""The variable table of the plant FMU ``FlexibleJointPlant`` (DESIGN.md, "Plant FMU").
+"""The variable table of the plant FMU ``FlexibleJointPlant`` (docs/fmus.md).
 
 Each row is a :class:`~flexjoint.fmu.variable_table.VariableRow`.  This one table drives
 the FMU's registration, the modelDescription fix-up (units), the FMU's documentation and
@@ -15,7 +15,8 @@ __all__ = ["DESCRIPTION", "MODEL_NAME", "START_VALUES", "VARIABLES"]
 MODEL_NAME = "FlexibleJointPlant"
 DESCRIPTION = (
     "DC motor, harmonic reducer, joint I, torsion spring and joint II of a flexible-joint "
-    "robot (eqs. 1-10 of the paper, C1 term per DESIGN.md), with Coulomb friction and "
+    "robot (eqs. 1-10 of the paper; C1 term as eq. (7) into eq. (5) gives it, "
+    "C1*omega1/(J*i_m**2)), with Coulomb friction and "
     "stiction on both joints; exact zero-order-hold integration."
 )
 

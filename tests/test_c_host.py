@@ -41,7 +41,7 @@ def host(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def run_in_c_host(host: Path, fmu: ExtractedFmu, input_name: str, value: float
                   ) -> subprocess.CompletedProcess:
-    """Run the FMU in the C host under the README's recipe (tests/c_host/python_env.sh)."""
+    """Run the FMU in the C host under docs/interop.md's recipe (tests/c_host/python_env.sh)."""
     md = fmu.model_description
     identifier = md.coSimulation.modelIdentifier
     library = Path(fmu.directory) / "binaries" / "linux64" / f"{identifier}.so"

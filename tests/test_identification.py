@@ -1,8 +1,8 @@
-"""The identification's goals (issue 5) on plants drawn at random within +-50 % of the defaults.
+"""The identification's goals on plants drawn at random within +-50 % of the defaults.
 
 Each record comes from ``flexjoint experiment`` on the plant FMU (the rig), each estimate from
 ``flexjoint identify`` or the library function behind it.  Fixed seeds; the bounds are the
-issue's.  ``slow``: about ten identifications of 10 s records.
+goals of docs/identification.md.  ``slow``: about ten identifications of 10 s records.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Crash-safe outputs (issue #8): SIGKILL at a random moment never leaves a truncated file.
+"""Crash-safe outputs: SIGKILL at a random moment never leaves a truncated file.
 
 Each command of :data:`COMMANDS` first runs to completion once, which gives its complete
 output and its duration; then it is started again writing into the same place and killed

@@ -1,6 +1,6 @@
 """A long closed-loop run stays finite and holds the setpoint.
 
-``benchmarks/long_run.py`` runs the simulated hour of issue 8 (720,000 steps) and prints the
+``benchmarks/long_run.py`` runs a simulated hour (720,000 steps) and prints the
 cost per step of its first and last 10 % (speed is a benchmark's business, never a timed
 test's: the machine is shared); this test runs five simulated minutes of the same loop FMU.
 """

@@ -48,7 +48,7 @@ def test_expm_matches_scipy_on_random_matrices():
 
 
 def test_c1_term_uses_corrected_scaling():
-    """DESIGN.md: the viscous term of joint I is C1*omega1/(J*i_m**2), not /(J*i_m)."""
+    """docs/model.md: the viscous term of joint I is C1*omega1/(J*i_m**2), not /(J*i_m)."""
     model = build_model()
     j = P["J1"] / P["i_m"] ** 2 + P["J0"] + P["Jr"]  # eq. (1)
     assert model.a[1, 1] == pytest.approx(-P["C1"] / (j * P["i_m"] ** 2), rel=1e-14)

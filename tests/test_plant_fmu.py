@@ -23,7 +23,7 @@ STATES = ["theta1", "omega1", "theta2", "omega2", "i_d"]
 
 
 def independent_eq10(p: dict[str, float]):
-    """Eq. (10) written out here, apart from plant_src: x' = A x + B u, C1 term per DESIGN.md."""
+    """Eq. (10) written out here, apart from plant_src: x' = A x + B u, C1 term C1*omega1/(J*i_m**2)."""
     j = p["J1"] / p["i_m"] ** 2 + p["J0"] + p["Jr"]  # eq. (1)
     jim2 = j * p["i_m"] ** 2
 

@@ -2,7 +2,7 @@
 
 Two kinds of test: the wiring (the master's fuzzy-PID run equals the plant and controller
 cores coupled by hand in the same Gauss-Seidel order: an independent loop), and the goals
-of issue 4 with the shipped controller defaults (bounds, not snapshots; ``slow``).
+of the paper's comparison with the shipped controller defaults (bounds, not snapshots; ``slow``).
 """
 
 from __future__ import annotations

@@ -139,7 +139,7 @@ def test_a_scenario_of_several_runs_needs_run(fmu_dir, tmp_path, capsys):
 
 
 def test_fmpy_ssp_cannot_run_a_system_with_an_unconnected_input(archive):
-    """fmpy 0.3's simulate_ssp needs every input connected (the README says why it fails)."""
+    """fmpy 0.3's simulate_ssp needs every input connected (docs/interop.md says why it fails)."""
     from fmpy.ssp.simulation import simulate_ssp
 
     with pytest.raises(UnboundLocalError):

@@ -5,7 +5,7 @@ It knows FMI and the wiring, never physics: any FMI 2.0 co-simulation FMU works.
 (an instance is reset with ``fmi2Reset`` and initialized again), so a tuner can run many
 short simulations on one master.
 
-Orderings (DESIGN.md, "Co-simulation and scenarios"):
+Orderings (docs/scenarios.md, "Orderings"):
 
 ``gauss-seidel``
     Instances step one after the other in the experiment's order; an instance's inputs come

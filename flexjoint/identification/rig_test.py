@@ -6,9 +6,10 @@ plant FMU plays the rig (through fmpy), and :mod:`flexjoint.identification.encod
 Beyond the paper, the voltage may step through several levels (``levels``), which is what
 makes the viscous friction ``C1`` separable from the Coulomb friction ``f1``.
 
-The result is the CSV of DESIGN.md (``time, e_a, omega1, omega2``).  Row 0 is the start, at
-rest; ``e_a`` in row k is the voltage held over the sample period that ends at row k (row 0:
-the voltage applied from the start), as the scenario runner writes its inputs.
+The result is the identification record (``time, e_a, omega1, omega2``; docs/design.md).
+Row 0 is the start, at rest; ``e_a`` in row k is the voltage held over the sample period
+that ends at row k (row 0: the voltage applied from the start), as the scenario runner
+writes its inputs.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ __all__ = ["COLUMNS", "ExperimentSpec", "measure", "run_plant_fmu", "synthetic_r
            "voltage_profile", "write_record"]
 
 COLUMNS = ("time", "e_a", "omega1", "omega2")
-"""The identification record's columns (DESIGN.md, "Identification")."""
+"""The identification record's columns (docs/design.md, "File formats")."""
 
 
 @dataclass(frozen=True)

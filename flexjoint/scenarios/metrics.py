@@ -1,4 +1,4 @@
-"""Figures of merit of a speed response against its setpoint (DESIGN.md, metrics.json).
+"""Figures of merit of a speed response against its setpoint (docs/scenarios.md, "Metrics").
 
 All functions take the sampled response ``y`` at times ``t`` and the setpoint ``r`` (SI,
 non-zero; percentages are of ``|r|``).  Crossing times are interpolated linearly between

@@ -4,7 +4,7 @@ Writing is atomic (:func:`flexjoint.atomic.write_folder_atomically`): everything
 into a staging folder beside the output folder, which then takes the output folder's place;
 a failed or interrupted write leaves the previous folder, or nothing.
 
-Plots follow the shipped scenarios' names (DESIGN.md): ``speed.png`` shows the speed of joint
+Plots follow the shipped scenarios' names: ``speed.png`` shows the speed of joint
 II, ``plant.omega2`` (or the scenario's metrics output), in deg/s for every run (with
 ``plant.omega1`` dashed when there is one run), ``voltage.png`` the voltage ``plant.e_a``,
 ``gains.png`` the gains ``controller.Kp/Ki/Kd`` of the runs that have them.

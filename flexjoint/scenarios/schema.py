@@ -1,6 +1,6 @@
 """Scenario files (TOML): the schema, its checks, and the dataclasses a file loads into.
 
-The schema is documented in the README ("Scenarios").  :func:`parse_scenario` checks a file
+The schema is documented in docs/scenarios.md.  :func:`parse_scenario` checks a file
 without looking at any FMU and returns every problem, each naming the file and the key;
 :mod:`flexjoint.scenarios.checks` then checks the variables against the FMUs.  Values are SI
 once loaded: a value given with a ``unit`` is converted here.
@@ -111,7 +111,7 @@ class Run:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A scenario file, checked and in SI units.  See the README's "Scenarios"."""
+    """A scenario file, checked and in SI units.  See docs/scenarios.md."""
 
     name: str
     source: Path

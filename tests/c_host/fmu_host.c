@@ -8,8 +8,7 @@
  * prints "OUT1 OUT2" (%.17g, so the doubles round-trip exactly) and exits with 0 when every
  * call returned fmi2OK and nothing was logged as an error, 1 otherwise.  A pythonfmu FMU
  * needs libpython in the process: run it through python_env.sh beside this file, which sets
- * LD_PRELOAD, PYTHONHOME and PYTHONPATH from a Python that has numpy (README, "Using the
- * FMUs elsewhere").
+ * LD_PRELOAD, PYTHONHOME and PYTHONPATH from a Python that has numpy (docs/interop.md).
  * The FMI headers are the standard's, as fmpy ships them (fmpy/c-code).
  */
 #include <dlfcn.h>
