@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
 
 from flexjoint.build import FMU_DIR
+from flexjoint.cli.ranges import parse_vary
 from flexjoint.process_exit import run_then_exit
 from flexjoint.scenarios.runner import prepare
 from flexjoint.studies.executors import LocalPool
@@ -36,7 +37,6 @@ from flexjoint.studies.sweep import (
     evaluate_sample,
     make_plan,
     nominal_value,
-    parse_vary,
     sample_table,
 )
 

@@ -330,9 +330,10 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
         "step-response", "--stop-time", "1e9", "--step-size", "1e-9", "--fmu-dir", str(fmus)],
         2, ("is 1000000000000000000 steps; at most 10000000",)),
     "cli-sweep-range-reversed": (_sweep("--vary", "plant.K=1.3:0.7"), 2,
-                                 ("--vary plant.K=1.3:0.7: LOW must not exceed HIGH",)),
+                                 ("--vary plant.K=1.3:0.7: the low end of the range",
+                                  "of plant.K must not exceed the high end")),
     "cli-sweep-unknown-parameter": (_sweep("--vary", "plant.Kx=0.7:1.3"), 2,
-                                    ("--vary plant.Kx: no run of", "has the parameter 'Kx'")),
+                                    ("plant.Kx: no run of", "has the parameter 'Kx'")),
     "cli-sweep-no-metrics": (_sweep("--vary", "plant.K=0.7:1.3", scenario="id_step_22V.toml"),
                              2, (("id_step_22V.toml: metrics: a sweep needs [setpoint] and "
                                  "[metrics] output"),)),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 from pathlib import Path
@@ -13,6 +14,7 @@ import pytest
 
 from flexjoint.cli.main import main
 from flexjoint.cosim.master import Master
+from flexjoint.cli.ranges import parse_spec, parse_vary
 from flexjoint.errors import UserError
 from flexjoint.scenarios.runner import prepare, run_scenario
 from flexjoint.studies.executors import LocalPool, run_in_process, run_on_dask
@@ -23,8 +25,6 @@ from flexjoint.studies.sweep import (
     evaluate_sample,
     make_plan,
     nominal_value,
-    parse_spec,
-    parse_vary,
     sample_table,
     summarize,
 )
@@ -58,13 +58,20 @@ def test_vary_reads_factors_and_absolute_ranges() -> None:
 
 @pytest.mark.parametrize("text, words", [
     ("plant.K", "expected INSTANCE.VARIABLE=LOW:HIGH"),
-    ("plant.K=1.3:0.7", "LOW must not exceed HIGH"),
-    ("plant.K=0:1.3", "factors must be positive"),
+    ("plant.K=1.3:0.7", "low end of the range of plant.K must not exceed the high end"),
+    ("plant.K=0:1.3", "factors of the nominal plant.K must be positive"),
     ("K=0.7:1.3", "expected INSTANCE.VARIABLE"),
 ])
 def test_bad_vary_is_refused_with_the_reason(text: str, words: str) -> None:
     with pytest.raises(UserError, match=words):
         parse_vary(text)
+
+
+def test_a_range_made_in_python_is_checked_and_named_by_its_parameter() -> None:
+    with pytest.raises(UserError, match="^plant.J2=abs:3:1: the low end of the range of plant.J2"):
+        Variation("plant.J2", 3.0, 1.0, relative=False)
+    with pytest.raises(UserError, match="bound of iae must be finite"):
+        Spec("iae", "<=", math.inf)
 
 
 def test_spec_reads_and_judges() -> None:
@@ -212,11 +219,13 @@ def test_sweep_command_writes_table_samples_and_plots(fmu_dir: Path, tmp_path: P
 
 
 @pytest.mark.parametrize("arguments, words", [
-    (["--vary", "plant.K=2:1"], "--vary plant.K=2:1: LOW must not exceed HIGH"),
+    (["--vary", "plant.K=2:1"],
+     "--vary plant.K=2:1: the low end of the range of plant.K must not exceed the high end"),
     (["--vary", "plant.nothing=0.9:1.1"], "has the parameter 'nothing'"),
     (["--vary", "plant.K=0.9:1.1", "--spec", "speed<=1"], "unknown metric 'speed'"),
-    (["--vary", "plant.K=0.9:1.1", "--samples", "0"], "--samples"),
-    (["--vary", "plant.K=0.9:1.1", "--scatter-metric", "speed"], "--scatter-metric speed"),
+    (["--vary", "plant.K=0.9:1.1", "--samples", "0"], "number of samples and of workers must"),
+    (["--vary", "plant.K=0.9:1.1", "--scatter-metric", "speed"],
+     "scatter metric speed: unknown metric"),
     (["--vary", "plant.K=0.9:1.1", "--vary", "plant.K=0.8:1.2"], "twice"),
 ])
 def test_bad_sweep_arguments_exit_2_and_write_nothing(arguments: list[str], words: str,
@@ -284,7 +293,8 @@ UNGUARDED_SCRIPT = """
 import sys
 from flexjoint.errors import UserError
 from flexjoint.scenarios.runner import prepare
-from flexjoint.studies.sweep import make_plan, nominal_value, parse_vary, sample_table
+from flexjoint.cli.ranges import parse_vary
+from flexjoint.studies.sweep import make_plan, nominal_value, sample_table
 from flexjoint.studies.executors import LocalPool
 # no `if __name__ == "__main__"`: each spawned worker re-runs this file and dies in
 # its bootstrap (multiprocessing refuses to start processes there)

@@ -21,7 +21,6 @@ import hashlib
 import math
 import operator
 import pickle
-import re
 import shutil
 import tempfile
 import threading
@@ -32,23 +31,20 @@ from typing import Any
 
 import numpy as np
 
+from flexjoint.cosim.names import split_name
 from flexjoint.errors import UserError
 from flexjoint.scenarios.checks import FmuInfo
 from flexjoint.scenarios.metrics import METRIC_NAMES
 from flexjoint.scenarios.schema import Scenario
 
-__all__ = ["METHODS", "SampleResult", "Spec", "SweepPlan", "Variation", "evaluate_sample",
-           "make_plan", "nominal_value", "parse_spec", "parse_vary", "sample_table",
-           "summarize"]
+__all__ = ["METHODS", "OPERATORS", "SampleResult", "Spec", "SweepPlan", "Variation",
+           "evaluate_sample", "make_plan", "nominal_value", "sample_table", "summarize"]
 
 METHODS = ("lhs", "mc")
 """Latin hypercube (default) or plain Monte Carlo sampling."""
 
-_OPERATORS: dict[str, Callable[[float, float], bool]] = {
+OPERATORS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt}
-_SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*(\S+)\s*$")
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_VARY = re.compile(rf"^\s*([A-Za-z_][\w]*\.[\w.\[\]]+)\s*=\s*(abs:)?({_NUMBER}):({_NUMBER})\s*$")
 
 
 @dataclass(frozen=True)
@@ -63,8 +59,20 @@ class Variation:
     high: float
     relative: bool = True
 
+    def __post_init__(self) -> None:
+        """Refuse a range that runs downwards, or factors that are not positive."""
+        if not (math.isfinite(self.low) and math.isfinite(self.high)):
+            raise UserError(f"{self.text()}: the ends of the range of {self.name} must be "
+                            "finite")
+        if not self.low <= self.high:
+            raise UserError(f"{self.text()}: the low end of the range of {self.name} must "
+                            "not exceed the high end")
+        if self.relative and self.low <= 0:
+            raise UserError(f"{self.text()}: factors of the nominal {self.name} must be "
+                            "positive (give an absolute range for values that cross zero)")
+
     def text(self) -> str:
-        """The range as the command line writes it."""
+        """The range as text: ``plant.K=0.7:1.3`` (factors) or ``plant.K=abs:0.05:0.09`` (SI)."""
         prefix = "" if self.relative else "abs:"
         return f"{self.name}={prefix}{self.low:g}:{self.high:g}"
 
@@ -77,61 +85,25 @@ class Spec:
     op: str
     bound: float
 
+    def __post_init__(self) -> None:
+        """Refuse an unknown metric or operator, or a bound that is not finite."""
+        if self.metric not in METRIC_NAMES:
+            raise UserError(f"{self.text()}: unknown metric '{self.metric}' (one of "
+                            f"{', '.join(METRIC_NAMES)})")
+        if self.op not in OPERATORS:
+            raise UserError(f"{self.text()}: unknown comparison '{self.op}' (one of "
+                            f"{', '.join(OPERATORS)})")
+        if not math.isfinite(self.bound):
+            raise UserError(f"{self.text()}: the bound of {self.metric} must be finite")
+
     def text(self) -> str:
-        """The requirement as the command line writes it."""
+        """The requirement as text: ``settling_time_s<=0.5``."""
         return f"{self.metric}{self.op}{self.bound:g}"
 
     def met(self, value: float | None) -> bool:
         """Whether a measured value meets it (a time that does not exist never does)."""
-        return value is not None and math.isfinite(value) and _OPERATORS[self.op](
+        return value is not None and math.isfinite(value) and OPERATORS[self.op](
             value, self.bound)
-
-
-def parse_vary(text: str) -> Variation:
-    """Read ``--vary NAME=LOW:HIGH`` (factors) or ``NAME=abs:LOW:HIGH`` (SI values).
-
-    Raises
-    ------
-    UserError
-        A malformed range, ``LOW > HIGH``, or a factor that is not positive.
-    """
-    match = _VARY.match(text)
-    if not match:
-        raise UserError(f"--vary {text}: expected INSTANCE.VARIABLE=LOW:HIGH (factors of the "
-                        "nominal value) or INSTANCE.VARIABLE=abs:LOW:HIGH (SI values), "
-                        "e.g. plant.K=0.7:1.3")
-    name, absolute, low, high = match.group(1), match.group(2), *map(float, match.group(3, 4))
-    if not low <= high:
-        raise UserError(f"--vary {text}: LOW must not exceed HIGH")
-    if not absolute and low <= 0:
-        raise UserError(f"--vary {text}: factors must be positive (give abs:LOW:HIGH for "
-                        "values that cross zero)")
-    return Variation(name, low, high, relative=not absolute)
-
-
-def parse_spec(text: str) -> Spec:
-    """Read ``--spec METRIC<=BOUND`` (or ``>=``, ``<``, ``>``) naming a known metric.
-
-    Raises
-    ------
-    UserError
-        A malformed requirement or an unknown metric.
-    """
-    match = _SPEC.match(text)
-    if not match:
-        raise UserError(f"--spec {text}: expected METRIC<=BOUND (or >=, <, >), "
-                        "e.g. settling_time_s<=0.5")
-    metric, op, bound = match.groups()
-    if metric not in METRIC_NAMES:
-        raise UserError(f"--spec {text}: unknown metric '{metric}' (one of "
-                        f"{', '.join(METRIC_NAMES)})")
-    try:
-        value = float(bound)
-    except ValueError:
-        raise UserError(f"--spec {text}: the bound '{bound}' is not a number") from None
-    if not math.isfinite(value):
-        raise UserError(f"--spec {text}: the bound must be finite")
-    return Spec(metric, op, value)
 
 
 def nominal_value(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
@@ -143,7 +115,7 @@ def nominal_value(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]]
     UserError
         No run has the parameter, or the runs give it different values.
     """
-    instance, _, variable = name.partition(".")
+    instance, variable = split_name(name)
     values = set()
     for run in scenario.runs:
         info = infos[run.name].get(instance)
@@ -151,14 +123,14 @@ def nominal_value(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]]
             continue
         causality, kind, _unit, start = info.variables[variable]
         if causality != "parameter" or kind != "Real":
-            raise UserError(f"--vary {name}: {info.path.name} has {variable} as a {kind} "
+            raise UserError(f"{name}: {info.path.name} has {variable} as a {kind} "
                             f"{causality}, not a Real parameter")
         values.add(run.parameters.get(name, start))
     if not values:
-        raise UserError(f"--vary {name}: no run of {scenario.source} has the parameter "
+        raise UserError(f"{name}: no run of {scenario.source} has the parameter "
                         f"'{variable}' on an instance '{instance}'")
     if len(values) > 1 or None in values:
-        raise UserError(f"--vary {name}: the runs of {scenario.source} give it different "
+        raise UserError(f"{name}: the runs of {scenario.source} give it different "
                         "values; give an absolute range (abs:LOW:HIGH)")
     return float(values.pop())
 
