@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from flexjoint.cli.main import main
-from flexjoint.cosim.master import Master
 from flexjoint.cli.ranges import parse_spec, parse_vary
+from flexjoint.cosim.master import Master
 from flexjoint.errors import UserError
 from flexjoint.scenarios.runner import prepare, run_scenario
 from flexjoint.studies.executors import LocalPool, run_in_process, run_on_dask
