@@ -298,8 +298,8 @@ def _output_file_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
 # id -> (argv from (tmp_path, fmu_dir), exit status, message needles)
 CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ...]]] = {
     "cli-tune-population-1": (_tune("--population", "1"), 2,
-                              ("flexjoint tune: error: --population must be >= 5",)),
-    "cli-tune-seed-negative": (_tune("--seed", "-1"), 2, ("--seed >= 0",)),
+                              ("flexjoint tune: error: the population must be >= 5",)),
+    "cli-tune-seed-negative": (_tune("--seed", "-1"), 2, ("the seed >= 0",)),
     "cli-tune-no-setpoint": (lambda tmp, fmus: [
         "tune", str(ROOT / "scenarios" / "id_step_22V.toml"), "--controller", "PID",
         "-o", str(tmp / "out.toml")], 2,
@@ -341,7 +341,7 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
                                  ("--spec speed<=1: unknown metric 'speed'",)),
     "cli-tune-robust-not-a-plant-parameter": (
         _tune("--robust", "--vary", "controller.Kp0=0.5:2"), 2,
-        ("--vary controller.Kp0=0.5:2: tuning varies plant parameters",)),
+        ("controller.Kp0=0.5:2: tuning varies plant parameters",)),
     "cli-output-folder-is-a-file": (_output_folder_is_a_file, 2,
                                     ("flexjoint run: error: ", "out.toml: File exists")),
     "cli-output-file-is-a-folder": (_output_file_is_a_folder, 2,

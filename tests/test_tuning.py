@@ -84,6 +84,17 @@ def test_tuned_file_feeds_the_build(tmp_path):
         inst.free()
 
 
+def test_tuned_file_says_how_it_was_tuned(tmp_path, capsys):
+    out = tmp_path / "pid.toml"
+    assert main(["tune", "scenarios/tune_nominal.toml", "--controller", "PID",
+                 "--population", "5", "--generations", "1", "--rms-limit", "0.5",
+                 "--noise-weight", "2", "-o", str(out)]) == 0
+    header = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    assert any("--population 5 --generations 1 --seed 1" in line for line in header)
+    assert any("--noise-weight 2 --rms-limit 0.5 --start-from None" in line for line in header)
+    assert f"written: {out}: " in capsys.readouterr().out
+
+
 def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
     assert main(["tune", "scenarios/id_step_22V.toml", "--controller", "PID",
                  "-o", str(tmp_path / "x.toml")]) == 2
@@ -93,10 +104,10 @@ def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
 
 @pytest.mark.parametrize(("edit", "args", "message"), [
     (("[inputs]", "[parameters]\nplant.J2 = -1.0\n\n[inputs]"), [], "J2"),
-    (None, ["--seed", "-1"], "--seed >= 0"),
+    (None, ["--seed", "-1"], "the seed >= 0"),
     (None, ["--robust", "--vary", "controller.Kp0=0.5:2"], "tuning varies plant parameters"),
-    (None, ["--robust", "--percentile", "150"], "--percentile within 0..100"),
-    (None, ["--rms-limit", "-0.1"], "--rms-limit > 0"),
+    (None, ["--robust", "--percentile", "150"], "the percentile within 0..100"),
+    (None, ["--rms-limit", "-0.1"], "RMS limit -0.1: a finite number > 0"),
     (None, ["--robust", "--vary", "plant.J2=abs:-1e-5:1e-5"], "J2"),
 ])
 def test_tune_refuses_bad_input_with_exit_2(tmp_path, capsys, edit, args, message):
