@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from flexjoint.build import build_fmu, specs
-from flexjoint.cli.identify import EXPECTED_SIMULATIONS, progress_callback
+from flexjoint.cli.identify import EXPECTED_SIMULATIONS, SimulationCounter
 from flexjoint.identification.fit import identify
 from flexjoint.identification.records import record_from_arrays
 from flexjoint.identification.rig_test import ExperimentSpec, synthetic_record
@@ -37,7 +37,9 @@ def time_identification(label: str, rows) -> tuple[float, float, int]:
                                 rows["omega2"])
     wall, cpu = time.perf_counter(), time.process_time()
     with Progress(EXPECTED_SIMULATIONS, f"identify {label}") as progress:
-        result = identify(record, on_simulation=progress_callback(progress))
+        counter = SimulationCounter(progress)
+        result = identify(record, on_simulation=counter)
+        counter.finish()
     return time.perf_counter() - wall, time.process_time() - cpu, result.fit.simulations
 
 

@@ -40,6 +40,12 @@ class Progress:
             self.stream.write(f"{self.label}: {self.done}/{self.total} {note}\n")
         self.stream.flush()
 
+    def finish(self, done: int, note: str = "") -> None:
+        """End at ``done`` items: the true size of work whose ``total`` was an estimate."""
+        self.total = max(1, done)
+        self.done = 0
+        self.advance(note or f"{done} done", count=done)
+
     def __enter__(self) -> Self:
         return self
 

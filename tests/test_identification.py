@@ -89,7 +89,11 @@ def test_noise_free_record_gives_all_five_within_one_percent(folder, fmu_dir, ca
     errors = relative_errors(table, truth)
     assert max(errors.values()) < 0.01, errors
     assert {k: table[k] for k in known} == pytest.approx(known, rel=1e-12)
-    assert "written:" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "written:" in captured.out
+    simulations = int(re.search(r"simulations \((\d+) with the sensitivity", captured.out)[1])
+    last = captured.err.strip().splitlines()[-1]
+    assert last == f"identify: {simulations}/{simulations} {simulations} simulations", last
 
 
 @pytest.mark.parametrize("seed", [101, 102, 103])

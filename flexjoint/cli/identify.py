@@ -12,16 +12,22 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from flexjoint.build import FMU_DIR
 from flexjoint.errors import UserError
 from flexjoint.identification.encoders import COUNTS_PER_REV
+from flexjoint.identification.model import load_known_parameters
+from flexjoint.progress import Progress
 
-__all__ = ["EXPECTED_SIMULATIONS", "add_parsers", "load_plant_parameters", "progress_callback",
-           "run_experiment", "run_identify"]
+__all__ = [
+    "EXPECTED_SIMULATIONS",
+    "SimulationCounter",
+    "add_parsers",
+    "run_experiment",
+    "run_identify",
+]
 
 PLANT = "FlexibleJointPlant"
 EXPECTED_SIMULATIONS = 100
@@ -105,36 +111,6 @@ def _add_identify(subparsers: Any) -> None:
     ide.set_defaults(func=run_identify)
 
 
-def load_plant_parameters(path: Path | None) -> dict[str, float]:
-    """The ``[FlexibleJointPlant]`` table of a parameter file, checked (empty without a file).
-
-    Parameters
-    ----------
-    path : Path or None
-        The TOML file.
-
-    Returns
-    -------
-    dict
-        Parameter name to value (SI).
-
-    Raises
-    ------
-    UserError
-        Naming the file and key when the file or a value is bad, or the table is missing.
-    """
-    if path is None:
-        return {}
-    from flexjoint.fmu.plant.parameters import DEFAULTS, validate
-    from flexjoint.params import check_parameter_table, load_parameter_file
-
-    tables = load_parameter_file(path)
-    if PLANT not in tables:
-        raise UserError(f"{path}: no [{PLANT}] table")
-    known = {name: par.value for name, par in DEFAULTS.items()}
-    return check_parameter_table(str(path), PLANT, tables[PLANT], known, validate)
-
-
 def run_experiment(args: argparse.Namespace) -> int:
     """``flexjoint experiment``: run, measure, write the CSV; print a summary line."""
     from flexjoint.build import ensure_built
@@ -145,7 +121,7 @@ def run_experiment(args: argparse.Namespace) -> int:
                           if args.switch_times else None, duration=args.duration,
                           step=args.step, quantize=not args.no_quantize, smooth=args.smooth,
                           noise=args.noise, seed=args.seed, counts_per_rev=args.counts_per_rev,
-                          parameters=load_plant_parameters(args.params))
+                          parameters=load_known_parameters(args.params))
     problems = spec.problems()
     if problems:
         raise UserError("; ".join(problems))
@@ -162,18 +138,17 @@ def run_identify(args: argparse.Namespace) -> int:
     from flexjoint.identification.fit import identify
     from flexjoint.identification.records import read_record
     from flexjoint.identification.report import format_report, plot_fit, write_parameter_file
-    from flexjoint.progress import Progress
-
     if args.smooth < 1:
         raise UserError(f"--smooth: {args.smooth} must be >= 1 (1: no smoothing)")
     if args.max_evaluations < 1:
         raise UserError(f"--max-evaluations: {args.max_evaluations} must be >= 1")
-    known = load_plant_parameters(args.params)
+    known = load_known_parameters(args.params)
     record = read_record(args.data)
     started = time.perf_counter()
     with Progress(EXPECTED_SIMULATIONS, "identify") as progress:
-        ident = identify(record, known, args.smooth, args.max_evaluations,
-                         progress_callback(progress))
+        counter = SimulationCounter(progress)
+        ident = identify(record, known, args.smooth, args.max_evaluations, counter)
+        counter.finish()
     report = format_report(ident, time.perf_counter() - started)
     print(report)
     if not ident.fit.converged:
@@ -189,26 +164,28 @@ def run_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def progress_callback(progress: Any) -> Callable[[], None]:
-    """A callback advancing a progress display per simulation (every 25 off a terminal).
+class SimulationCounter:
+    """Counts the fit's simulations and advances a progress display (every 25 off a terminal).
 
     Parameters
     ----------
     progress : Progress
-        The display.
-
-    Returns
-    -------
-    callable
-        To be called after each simulation.
+        The display; :meth:`finish` ends it at the true count.
     """
-    count = [0]
 
-    def advance() -> None:
-        count[0] += 1
-        if progress.interactive:
-            progress.advance(f"simulation {count[0]}")
-        elif count[0] % 25 == 0:
-            progress.advance(f"{count[0]} simulations", count=25)
+    def __init__(self, progress: Progress) -> None:
+        """Start at zero simulations."""
+        self.progress = progress
+        self.count = 0
 
-    return advance
+    def __call__(self) -> None:
+        """One more simulation done."""
+        self.count += 1
+        if self.progress.interactive:
+            self.progress.advance(f"simulation {self.count}")
+        elif self.count % 25 == 0:
+            self.progress.advance(f"{self.count} simulations", count=25)
+
+    def finish(self) -> None:
+        """End the display at the number of simulations the fit ran."""
+        self.progress.finish(self.count, f"{self.count} simulations")

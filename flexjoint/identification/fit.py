@@ -75,6 +75,11 @@ class Identification:
     late_std_errors: dict[str, float]
     sensitivity: dict[str, dict[str, float]]
 
+    @property
+    def simulations(self) -> int:
+        """Model simulations run in all: the fit's, then one per known parameter."""
+        return self.fit.simulations + len(self.sensitivity)
+
 
 def identify(record: Record, known: Mapping[str, float] | None = None, smooth: int = 4,
              max_nfev: int = 40, on_simulation: Callable[[], None] | None = None

@@ -14,14 +14,18 @@ moving average of :mod:`flexjoint.identification.encoders`.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
+from flexjoint.errors import UserError
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 from flexjoint.fmu.plant.parameters import DEFAULTS
+from flexjoint.fmu.plant.variables import MODEL_NAME
 from flexjoint.identification.encoders import moving_average, speeds_from_angles
 
-__all__ = ["PRIORS", "UNITS", "UNKNOWN", "known_parameters", "simulate_angles", "simulate_speeds"]
+__all__ = ["PRIORS", "UNKNOWN", "UNKNOWN_UNITS", "known_parameters", "load_known_parameters",
+           "simulate_angles", "simulate_speeds"]
 
 UNKNOWN = ("K", "C1", "C2", "f1", "f2")
 """The parameters the identification estimates, in this order everywhere."""
@@ -30,7 +34,7 @@ PRIORS: dict[str, float] = {"K": 0.002285, "C1": 4.2e-6, "C2": 4.2e-6, "f1": 0.0
 """The paper's estimates before the identification: K from eq. (12); C1, C2 the air's
 viscous friction; f1, f2 taken as 0 (section 3)."""
 
-UNITS = {name: DEFAULTS[name].unit for name in UNKNOWN}
+UNKNOWN_UNITS = {name: DEFAULTS[name].unit for name in UNKNOWN}
 
 
 def known_parameters(overrides: Mapping[str, float] | None = None) -> dict[str, float]:
@@ -101,3 +105,33 @@ def simulate_speeds(params: Mapping[str, float], e_a: np.ndarray, step: float,
     """
     angles = simulate_angles(params, e_a, step)
     return moving_average(speeds_from_angles(angles, step), smooth)
+
+
+def load_known_parameters(path: Path | None) -> dict[str, float]:
+    """The ``[FlexibleJointPlant]`` table of a parameter file, checked (empty without a file).
+
+    Parameters
+    ----------
+    path : Path or None
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        Parameter name to value (SI).
+
+    Raises
+    ------
+    UserError
+        Naming the file and key when the file or a value is bad, or the table is missing.
+    """
+    if path is None:
+        return {}
+    from flexjoint.fmu.plant.parameters import validate
+    from flexjoint.params import check_parameter_table, load_parameter_file
+
+    tables = load_parameter_file(path)
+    if MODEL_NAME not in tables:
+        raise UserError(f"{path}: no [{MODEL_NAME}] table")
+    known = {name: par.value for name, par in DEFAULTS.items()}
+    return check_parameter_table(str(path), MODEL_NAME, tables[MODEL_NAME], known, validate)

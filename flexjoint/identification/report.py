@@ -18,7 +18,7 @@ import numpy as np
 from flexjoint.atomic import write_atomically, write_text_atomically
 from flexjoint.fmu.plant.parameters import DEFAULTS
 from flexjoint.identification.fit import EARLY, KNOWN_ERROR, Identification
-from flexjoint.identification.model import PRIORS, UNITS, UNKNOWN
+from flexjoint.identification.model import PRIORS, UNKNOWN, UNKNOWN_UNITS
 from flexjoint.params import format_toml
 
 __all__ = ["CORRELATED", "format_report", "identifiability", "parameter_tables", "plot_fit",
@@ -74,7 +74,7 @@ def identifiability(ident: Identification) -> list[str]:
         late = _relative(ident.late_std_errors[name], est[name])
         if est[name] <= 1e-3 * std[name]:
             lines.append(f"{name} sits at its bound 0: the data do not determine it, only "
-                         f"bound it (standard error {std[name]:.3g} {UNITS[name]})")
+                         f"bound it (standard error {std[name]:.3g} {UNKNOWN_UNITS[name]})")
             continue
         if rel > 1.0:
             lines.append(f"{name} is not identifiable from these data: standard error "
@@ -129,8 +129,8 @@ def format_report(ident: Identification, seconds: float | None = None) -> str:
         "",
         (f"RMS tracking error: omega1 {fit.rms[0]:.6g} rad/s, omega2 {fit.rms[1]:.6g} rad/s "
          "(output-error fit)"),
-        (f"output-error fit: {status} ({fit.message}); {fit.simulations} simulations"
-         f"{timing}"),
+        (f"output-error fit: {status} ({fit.message}); {fit.simulations} simulations "
+         f"({ident.simulations} with the sensitivity to the known parameters){timing}"),
         "",
         "correlation of the estimates (output-error fit):",
     ]
@@ -154,7 +154,7 @@ def _table(ident: Identification) -> list[str]:
     for name in UNKNOWN:
         est, std = fit.estimates[name], fit.std_errors[name]
         late = _relative(ident.late_std_errors[name], est)
-        rows.append(f"{name:4}{UNITS[name]:>10} {PRIORS[name]:10.4g} "
+        rows.append(f"{name:4}{UNKNOWN_UNITS[name]:>10} {PRIORS[name]:10.4g} "
                     f"{ident.rls.estimates[name]:13.6g} {ident.rls.std_errors[name]:9.2g} "
                     f"{est:13.6g} {std:10.3g} {100 * _relative(std, est):8.3g}% "
                     f"{100 * late:11.3g}%")

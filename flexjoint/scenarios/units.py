@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 import re
 
-__all__ = ["UNITS", "known_units", "psd_to_si", "to_si"]
+__all__ = ["UNIT_CONVERSIONS", "known_units", "psd_to_si", "to_si"]
 
-UNITS: dict[str, tuple[str, float]] = {
+UNIT_CONVERSIONS: dict[str, tuple[str, float]] = {
     "1": ("1", 1.0),
     "s": ("s", 1.0),
     "ms": ("s", 1e-3),
@@ -41,7 +41,7 @@ def to_si(value: float, unit: str) -> tuple[float, str]:
     value : float
         The value in ``unit``.
     unit : str
-        A name of :data:`UNITS`.
+        A name of :data:`UNIT_CONVERSIONS`.
 
     Returns
     -------
@@ -51,9 +51,9 @@ def to_si(value: float, unit: str) -> tuple[float, str]:
     Raises
     ------
     KeyError
-        When the unit is not in :data:`UNITS`.
+        When the unit is not in :data:`UNIT_CONVERSIONS`.
     """
-    si_unit, factor = UNITS[unit]
+    si_unit, factor = UNIT_CONVERSIONS[unit]
     return value * factor, si_unit
 
 
@@ -65,7 +65,7 @@ def psd_to_si(value: float, unit: str) -> tuple[float, str]:
     value : float
         The PSD height in ``unit``.
     unit : str
-        ``"(deg/s)^2/Hz"``, ``"V^2/Hz"``: a unit of :data:`UNITS` squared, per hertz.
+        ``"(deg/s)^2/Hz"``, ``"V^2/Hz"``: a unit of :data:`UNIT_CONVERSIONS` squared, per hertz.
 
     Returns
     -------
@@ -83,12 +83,12 @@ def psd_to_si(value: float, unit: str) -> tuple[float, str]:
     'rad/s'
     """
     match = _PSD.match(unit.replace(" ", ""))
-    if not match or match["unit"] not in UNITS:
+    if not match or match["unit"] not in UNIT_CONVERSIONS:
         raise KeyError(unit)
-    si_unit, factor = UNITS[match["unit"]]
+    si_unit, factor = UNIT_CONVERSIONS[match["unit"]]
     return value * factor * factor, si_unit
 
 
 def known_units() -> str:
     """The unit names, comma separated, for messages."""
-    return ", ".join(UNITS)
+    return ", ".join(UNIT_CONVERSIONS)
