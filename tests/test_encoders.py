@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 from flexjoint.identification.encoders import encoder_counts, moving_average, speeds_from_angles
 from flexjoint.identification.model import simulate_angles
 from flexjoint.identification.rig_test import (
-    ExperimentSpec,
+    RigTest,
     measure,
     run_plant_fmu,
     synthetic_record,
@@ -51,7 +51,7 @@ def test_count_difference_speeds_sum_to_the_rounded_angle():
 
 def test_measured_speeds_are_whole_counts_of_each_encoder():
     """Encoder I turns i_m times faster than joint I; speeds are counts / (N h)."""
-    spec = ExperimentSpec(smooth=4, seed=5)
+    spec = RigTest(smooth=4, seed=5)
     t = np.arange(201) * spec.step
     omega1, omega2 = measure(2.0 * t, 30.0 * t, spec, i_m=19.0)
     per_step1 = omega1 * 4 * spec.step * 19.0 / COUNT
@@ -63,40 +63,40 @@ def test_measured_speeds_are_whole_counts_of_each_encoder():
 
 
 def test_noise_is_seeded():
-    spec = ExperimentSpec(noise=0.1, seed=11, quantize=False, smooth=1)
+    spec = RigTest(noise=0.1, seed=11, quantize=False, smooth=1)
     t = np.arange(101) * spec.step
     first = measure(t, t, spec, 19.0)
     again = measure(t, t, spec, 19.0)
-    other = measure(t, t, ExperimentSpec(noise=0.1, seed=12, quantize=False, smooth=1), 19.0)
+    other = measure(t, t, RigTest(noise=0.1, seed=12, quantize=False, smooth=1), 19.0)
     assert np.array_equal(first[1], again[1])
     assert not np.array_equal(first[1], other[1])
     assert np.std(first[1][1:] - 1.0) == pytest.approx(0.1, rel=0.2)
 
 
 def test_voltage_profile_holds_each_level_over_the_steps_that_follow_its_switch():
-    spec = ExperimentSpec(levels=(8.0, 15.0, 22.0), switch_times=(0.01, 0.02), duration=0.5)
+    spec = RigTest(levels=(8.0, 15.0, 22.0), switch_times=(0.01, 0.02), duration=0.5)
     e_a = voltage_profile(spec)
     assert len(e_a) == 101
     # row k holds the voltage of the step (t[k-1], t[k]]: 15 V from the step starting at 0.01
     assert e_a[:3].tolist() == [8.0, 8.0, 8.0]
     assert e_a[3:5].tolist() == [15.0, 15.0]
     assert set(e_a[5:].tolist()) == {22.0}
-    equal = voltage_profile(ExperimentSpec(levels=(4.0, 8.0), duration=1.0))
+    equal = voltage_profile(RigTest(levels=(4.0, 8.0), duration=1.0))
     assert (equal == 4.0).sum() == 101 and (equal == 8.0).sum() == 100
 
 
 def test_spec_problems_name_the_option():
-    assert ExperimentSpec(duration=0.2).problems()[0].startswith("--duration")
-    assert "--switch-times" in ExperimentSpec(levels=(1.0, 2.0), switch_times=(11.0,)).problems()[0]
-    assert "--smooth" in ExperimentSpec(smooth=0).problems()[0]
-    assert "--levels" in ExperimentSpec(levels=(math.nan,)).problems()[0]
+    assert RigTest(duration=0.2).problems()[0].startswith("--duration")
+    assert "--switch-times" in RigTest(levels=(1.0, 2.0), switch_times=(11.0,)).problems()[0]
+    assert "--smooth" in RigTest(smooth=0).problems()[0]
+    assert "--levels" in RigTest(levels=(math.nan,)).problems()[0]
 
 
 def test_the_fmu_experiment_matches_the_core_and_the_force_balance(plant_fmu):
     """The FMU run (through fmpy) agrees with the core; joint I settles where the torques
     balance (steady_state_voltage inverted), an independent check of the 22 V test."""
     params = {"K": 0.0025, "f1": 0.1, "C1": 2e-4}
-    spec = ExperimentSpec(quantize=False, smooth=1, parameters=params)
+    spec = RigTest(quantize=False, smooth=1, parameters=params)
     e_a = voltage_profile(spec)
     states = run_plant_fmu(plant_fmu, e_a, spec.step, params)
     core = simulate_angles({**params}, e_a, spec.step)

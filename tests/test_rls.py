@@ -10,7 +10,7 @@ from flexjoint.fmu.plant.parameters import DEFAULTS
 from flexjoint.identification.encoders import moving_average, speeds_from_angles
 from flexjoint.identification.model import UNKNOWN, known_parameters, simulate_angles
 from flexjoint.identification.records import record_from_arrays
-from flexjoint.identification.rig_test import ExperimentSpec, voltage_profile
+from flexjoint.identification.rig_test import RigTest, voltage_profile
 from flexjoint.identification.rls import recursive_least_squares, regression_form, rls_estimate
 
 TRUTH = {name: DEFAULTS[name].value for name in UNKNOWN}
@@ -29,7 +29,7 @@ def test_recursion_reaches_the_batch_least_squares_solution():
 
 def record_for(levels: tuple[float, ...], smooth: int):
     """Noise-free measured speeds of the default plant (angle differences, smoothed)."""
-    spec = ExperimentSpec(levels=levels, smooth=smooth)
+    spec = RigTest(levels=levels, smooth=smooth)
     e_a = voltage_profile(spec)
     angles = simulate_angles(TRUTH, e_a, spec.step)
     speeds = moving_average(speeds_from_angles(angles, spec.step), smooth)

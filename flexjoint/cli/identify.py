@@ -114,10 +114,10 @@ def _add_identify(subparsers: Any) -> None:
 def run_experiment(args: argparse.Namespace) -> int:
     """``flexjoint experiment``: run, measure, write the CSV; print a summary line."""
     from flexjoint.build import ensure_built
-    from flexjoint.identification.rig_test import ExperimentSpec, synthetic_record, write_record
+    from flexjoint.identification.rig_test import RigTest, synthetic_record, write_record
 
     levels = tuple(args.levels) if args.levels else (args.voltage,)
-    spec = ExperimentSpec(levels=levels, switch_times=tuple(args.switch_times)
+    spec = RigTest(levels=levels, switch_times=tuple(args.switch_times)
                           if args.switch_times else None, duration=args.duration,
                           step=args.step, quantize=not args.no_quantize, smooth=args.smooth,
                           noise=args.noise, seed=args.seed, counts_per_rev=args.counts_per_rev,

@@ -33,7 +33,7 @@ from flexjoint.identification.encoders import (
     speeds_from_angles,
 )
 
-__all__ = ["COLUMNS", "ExperimentSpec", "measure", "run_plant_fmu", "synthetic_record",
+__all__ = ["COLUMNS", "RigTest", "measure", "run_plant_fmu", "synthetic_record",
            "voltage_profile", "write_record"]
 
 COLUMNS = ("time", "e_a", "omega1", "omega2")
@@ -41,8 +41,8 @@ COLUMNS = ("time", "e_a", "omega1", "omega2")
 
 
 @dataclass(frozen=True)
-class ExperimentSpec:
-    """What to measure and how.
+class RigTest:
+    """The identification test of section 3 on a simulated rig: what to apply and how to measure.
 
     Attributes
     ----------
@@ -115,12 +115,12 @@ class ExperimentSpec:
         return found
 
 
-def voltage_profile(spec: ExperimentSpec) -> np.ndarray:
+def voltage_profile(spec: RigTest) -> np.ndarray:
     """The ``e_a`` column: row k holds the voltage applied over ``(t[k-1], t[k]]``.
 
     Parameters
     ----------
-    spec : ExperimentSpec
+    spec : RigTest
         Levels, switch times, duration and step.
 
     Returns
@@ -185,7 +185,7 @@ def run_plant_fmu(fmu_path: Path, e_a: np.ndarray, step: float,
     return {name: out[:, j] for j, name in enumerate(names)}
 
 
-def measure(theta1: np.ndarray, theta2: np.ndarray, spec: ExperimentSpec,
+def measure(theta1: np.ndarray, theta2: np.ndarray, spec: RigTest,
             i_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Speeds of joints I and II as the encoders and the smoothing report them.
 
@@ -193,7 +193,7 @@ def measure(theta1: np.ndarray, theta2: np.ndarray, spec: ExperimentSpec,
     ----------
     theta1, theta2 : ndarray
         Joint angles at each sample, rad, from rest.
-    spec : ExperimentSpec
+    spec : RigTest
         Quantization, noise, smoothing, seed and sample period.
     i_m : float
         Reduction ratio: encoder I turns ``i_m`` times per turn of joint I.
@@ -217,14 +217,14 @@ def measure(theta1: np.ndarray, theta2: np.ndarray, spec: ExperimentSpec,
     return moving_average(speeds[0], spec.smooth), moving_average(speeds[1], spec.smooth)
 
 
-def synthetic_record(fmu_path: Path, spec: ExperimentSpec) -> np.ndarray:
+def synthetic_record(fmu_path: Path, spec: RigTest) -> np.ndarray:
     """Run the test on the plant FMU and measure it.
 
     Parameters
     ----------
     fmu_path : Path
         The plant FMU.
-    spec : ExperimentSpec
+    spec : RigTest
         The test and the measurement.
 
     Returns
