@@ -33,10 +33,10 @@ from fmpy.fmi1 import FMICallException
 
 from flexjoint.cosim.events import NoiseEvent, StepEvent, whole_steps
 from flexjoint.cosim.fmi_host import ExtractedFmu, FmuInstance
-from flexjoint.cosim.names import ORDERINGS, split_name
+from flexjoint.cosim.names import ORDERINGS
 from flexjoint.cosim.stepping import OK_STATUS, SimulationError, StepPlan, refusal
 
-__all__ = ["ORDERINGS", "Experiment", "Master", "SimulationError", "refusal", "split_name"]
+__all__ = ["Experiment", "Master", "SimulationError", "refusal"]
 
 
 

@@ -23,6 +23,7 @@ from fmpy import read_model_description
 
 from flexjoint.atomic import write_atomically
 from flexjoint.cosim.master import Experiment
+from flexjoint.cosim.names import split_name, values_of
 
 __all__ = ["NAMESPACES", "OSP_NAMESPACE", "export_problems", "export_ssp", "system_structure"]
 
@@ -131,12 +132,12 @@ def system_structure(experiment: Experiment, sources: Mapping[Path, str],
         md = read_model_description(str(path))
         units.update({u.name: u.baseUnit for u in md.unitDefinitions})
         _component(elements, instance, sources[Path(path).resolve()], md,
-                   _values_of(instance, experiment))
+                   values_of(instance, {**experiment.parameters, **experiment.inputs}))
     if experiment.connections:
         connections = _sub(system, "ssd:Connections")
         for end, start in experiment.connections.items():
             (start_element, start_connector), (end_element, end_connector) = (
-                start.split(".", 1), end.split(".", 1))
+                split_name(start), split_name(end))
             _sub(connections, "ssd:Connection", startElement=start_element,
                  startConnector=start_connector, endElement=end_element,
                  endConnector=end_connector)
@@ -155,13 +156,6 @@ def _resource_names(instances: Mapping[str, str | Path]) -> dict[Path, str]:
             name = f"resources/{path.name}"
             names[path] = name if name not in names.values() else f"resources/{instance}_{path.name}"
     return names
-
-
-def _values_of(instance: str, experiment: Experiment) -> dict[str, float]:
-    """The parameter values and held inputs of one instance, by variable name."""
-    values = {**experiment.parameters, **experiment.inputs}
-    prefix = f"{instance}."
-    return {key[len(prefix):]: value for key, value in values.items() if key.startswith(prefix)}
 
 
 def _component(elements: ET.Element, instance: str, source: str, md: object,

@@ -14,6 +14,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from flexjoint.build import SPEC_FACTORIES, specs
+from flexjoint.cosim.names import instance_of, split_name, values_of
 from flexjoint.scenarios.schema import Run, Scenario, VarRef
 
 __all__ = ["FmuInfo", "buildable_models", "check_against_fmus", "fmu_path"]
@@ -152,10 +153,10 @@ class _Checker:
 
     def check_run(self, run: Run, infos: Mapping[str, FmuInfo]) -> None:
         for ref in self.scenario.refs:
-            if ref.run in (None, run.name) and ref.name.partition(".")[0] in infos:
+            if ref.run in (None, run.name) and instance_of(ref.name) in infos:
                 self.check_ref(ref, infos)
         if run.steady_state_input:
-            owner = infos[run.steady_state_input.partition(".")[0]]
+            owner = infos[instance_of(run.steady_state_input)]
             if owner.model_name != STEADY_STATE_MODEL:
                 self.problem(f"runs.{run.name}.steady_state_input",
                              f"needs an instance of {STEADY_STATE_MODEL} (it is "
@@ -163,7 +164,7 @@ class _Checker:
         self.check_physics(run, infos)
 
     def check_ref(self, ref: VarRef, infos: Mapping[str, FmuInfo]) -> None:
-        instance, _, variable = ref.name.partition(".")
+        instance, variable = split_name(ref.name)
         info = infos[instance]
         if variable not in info.variables:
             self.problem(ref.key, f"'{ref.name}': {info.model_name} has no variable "
@@ -185,7 +186,7 @@ class _Checker:
         for ref in self.scenario.refs:
             if ref.run != "*":
                 continue
-            instance, _, variable = ref.name.partition(".")
+            instance, variable = split_name(ref.name)
             owners = [infos[instance] for infos in runs.values() if instance in infos]
             if owners and not any(variable in info.variables for info in owners):
                 self.problem(ref.key, f"'{ref.name}': no run's FMU of '{instance}' has "
@@ -200,9 +201,8 @@ class _Checker:
                 continue
             parameters = {name for name, (causality, *_) in info.variables.items()
                           if causality == "parameter"}
-            given = {k.partition(".")[2]: v for k, v in run.parameters.items()
-                     if k.partition(".")[0] == instance
-                     and k.partition(".")[2] in parameters}  # the others: said already
+            given = {k: v for k, v in values_of(instance, run.parameters).items()
+                     if k in parameters}  # the others: said already
             merged = {**info.start_values(), **given}
             for problem in spec.validate(merged):
                 name = f"{instance}.{problem.split(' ', 1)[0]}"

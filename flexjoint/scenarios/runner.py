@@ -3,7 +3,7 @@
 This is the scenario layer between a checked :class:`~flexjoint.scenarios.schema.Scenario` and the
 :class:`~flexjoint.cosim.master.Master`: it turns each run into an
 :class:`~flexjoint.cosim.master.Experiment` (the FMU files, the wiring, the events, and for an
-open-loop run the constant voltage of ``plant_src.core.steady_state_voltage``), runs it and
+open-loop run the constant voltage of ``flexjoint.fmu.plant.core.steady_state_voltage``), runs it and
 measures it.  One master serves every run, so each FMU is extracted once.
 
 For a tuner: :func:`prepare` once, then for each candidate ``run_scenario(scenario, infos,
@@ -23,6 +23,7 @@ import numpy as np
 
 from flexjoint.build import ensure_built
 from flexjoint.cosim.master import Experiment, Master, SimulationError
+from flexjoint.cosim.names import instance_of, split_name, values_of
 from flexjoint.errors import UserError
 from flexjoint.scenarios.checks import FmuInfo, buildable_models, check_against_fmus
 from flexjoint.scenarios.metrics import response_metrics
@@ -212,18 +213,17 @@ def _record(scenario: Scenario, infos: Mapping[str, FmuInfo]) -> list[str] | Non
 
 
 def _exists(name: str, infos: Mapping[str, FmuInfo]) -> bool:
-    instance, _, variable = name.partition(".")
+    instance, variable = split_name(name)
     return instance in infos and variable in infos[instance].variables
 
 
 def _steady_state_value(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
                         parameters: Mapping[str, float]) -> float:
-    """The constant plant voltage giving the setpoint speed in steady state (plant_src), for
+    """The constant plant voltage giving the setpoint speed in steady state (the plant core), for
     the plant with ``parameters`` (``instance.variable`` -> value) over its start values."""
     from flexjoint.fmu.plant.core import steady_state_voltage
 
-    instance = run.steady_state_input.partition(".")[0]
+    instance = instance_of(run.steady_state_input)
     params = infos[instance].start_values()
-    params.update({k.partition(".")[2]: v for k, v in parameters.items()
-                   if k.partition(".")[0] == instance})
+    params.update(values_of(instance, parameters))
     return steady_state_voltage(params, scenario.setpoint.value)

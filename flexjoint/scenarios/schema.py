@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from flexjoint.cosim.events import NoiseEvent, StepEvent, whole_steps
-from flexjoint.cosim.names import ORDERINGS
+from flexjoint.cosim.names import ORDERINGS, instance_of, split_name
 from flexjoint.errors import MAX_STEPS, UserError
 from flexjoint.params import read_toml
 from flexjoint.scenarios.metrics import METRIC_NAMES
@@ -439,9 +439,10 @@ class _Reader(TableReader):
         return None
 
     def checked_name(self, name: str, key: str) -> bool:
-        instance, dot, variable = name.partition(".")
-        if not dot or not instance or not variable:
-            self.problem(key, f"'{name}' is not of the form instance.variable")
+        try:
+            instance, _ = split_name(name)
+        except ValueError as exc:
+            self.problem(key, str(exc))
             return False
         if instance not in self.instances:
             self.problem(key, f"no instance '{instance}' in [fmus] "
@@ -455,4 +456,4 @@ class _Reader(TableReader):
 
 
 def _owner(name: str) -> str:
-    return name.partition(".")[0]
+    return instance_of(name)
