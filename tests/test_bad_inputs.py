@@ -319,13 +319,13 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
         "-o", str(tmp / "out.toml")], 2, ("--smooth: 0 must be >= 1",)),
     "cli-experiment-too-short": (lambda tmp, fmus: [
         "experiment", "--duration", "0.1", "-o", str(tmp / "out.toml")], 2,
-        ("--duration 0.1 s at --step 0.005 s gives fewer than 100 samples",)),
+        ("duration 0.1 s at step 0.005 s gives fewer than 100 samples",)),
     "cli-experiment-too-long": (lambda tmp, fmus: [
         "experiment", "--duration", "1e12", "-o", str(tmp / "out.toml")], 2,
-        ("--duration 1000000000000.0 s at --step 0.005 s gives more than 10000000 samples",)),
+        ("duration 1000000000000.0 s at step 0.005 s gives more than 10000000 samples",)),
     "cli-step-response-step-size-0": (lambda tmp, fmus: [
         "step-response", "--step-size", "0", "--fmu-dir", str(fmus)], 2,
-        ("--step-size and --stop-time must be > 0",)),
+        ("the step size and the stop time must be > 0",)),
     "cli-step-response-too-many-steps": (lambda tmp, fmus: [
         "step-response", "--stop-time", "1e9", "--step-size", "1e-9", "--fmu-dir", str(fmus)],
         2, ("is 1000000000000000000 steps; at most 10000000",)),

@@ -85,11 +85,12 @@ def test_voltage_profile_holds_each_level_over_the_steps_that_follow_its_switch(
     assert (equal == 4.0).sum() == 101 and (equal == 8.0).sum() == 100
 
 
-def test_spec_problems_name_the_option():
-    assert RigTest(duration=0.2).problems()[0].startswith("--duration")
-    assert "--switch-times" in RigTest(levels=(1.0, 2.0), switch_times=(11.0,)).problems()[0]
-    assert "--smooth" in RigTest(smooth=0).problems()[0]
-    assert "--levels" in RigTest(levels=(math.nan,)).problems()[0]
+def test_rig_test_problems_name_the_attribute():
+    assert RigTest(duration=0.2).problems()[0].startswith("duration 0.2 s at step")
+    assert RigTest(levels=(1.0, 2.0), switch_times=(11.0,)).problems()[0].startswith(
+        "switch_times: must increase")
+    assert RigTest(smooth=0).problems() == ["smooth: 0 must be >= 1 (1: no smoothing)"]
+    assert RigTest(levels=(math.nan,)).problems() == ["levels: nan is not finite"]
 
 
 def test_the_fmu_experiment_matches_the_core_and_the_force_balance(plant_fmu):

@@ -119,5 +119,5 @@ def test_bad_options(tmp_path, capsys):
     assert main(["identify", str(path), "--smooth", "0"]) == 2
     assert "--smooth" in capsys.readouterr().err
     assert main(["experiment", "-o", str(tmp_path / "x.csv"), "--duration", "0.1"]) == 2
-    assert "--duration" in capsys.readouterr().err
+    assert "duration 0.1 s at step 0.005 s gives fewer than 100" in capsys.readouterr().err
     assert not (tmp_path / "x.csv").exists()

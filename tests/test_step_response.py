@@ -16,11 +16,11 @@ def test_prints_the_22_V_response(tmp_path, fmu_dir, capsys):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--print-interval", "nan"], "--print-interval"),
+    (["--print-interval", "nan"], "print interval nan s must be finite"),
     (["--stop-time", "1.0025"], "whole number of steps"),
-    (["--voltage", "inf"], "--voltage"),
+    (["--voltage", "inf"], "voltage inf is not finite"),
     (["--step-size", "0"], "must be > 0"),
 ])
-def test_bad_options_exit_2_naming_the_flag(fmu_dir, capsys, args, message):
+def test_bad_options_exit_2_naming_the_quantity(fmu_dir, capsys, args, message):
     assert main(["step-response", "--fmu-dir", str(fmu_dir), *args]) == 2
     assert message in capsys.readouterr().err

@@ -18,19 +18,40 @@ OUTPUTS = ("omega1", "omega2", "i_d")
 
 def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float = 10.0,
                         step_size: float = 0.005) -> np.ndarray:
-    """Run the plant FMU with a constant ``e_a``; return a structured array (time first)."""
-    for name, value in (("voltage", voltage), ("stop-time", stop_time),
-                        ("step-size", step_size)):
+    """Run the plant FMU with a constant ``e_a`` from rest.
+
+    Parameters
+    ----------
+    fmu_path : Path
+        The plant FMU ``FlexibleJointPlant.fmu``.
+    voltage : float
+        The armature voltage, V.
+    stop_time, step_size : float
+        Length of the run and the communication step, s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array: ``time``, then ``omega1``, ``omega2`` (rad/s) and ``i_d`` (A).
+
+    Raises
+    ------
+    UserError
+        A value that is not finite, a time that is not > 0, a run that is not a whole
+        number of steps or longer than the step limit.
+    """
+    for name, value in (("voltage", voltage), ("stop time", stop_time),
+                        ("step size", step_size)):
         if not math.isfinite(value):
-            raise UserError(f"--{name}: {value!r} is not finite")
+            raise UserError(f"{name} {value!r} is not finite")
     if step_size <= 0 or stop_time <= 0:
-        raise UserError("--step-size and --stop-time must be > 0")
+        raise UserError("the step size and the stop time must be > 0")
     steps = whole_steps(0.0, stop_time, step_size)
     if steps is None:
-        raise UserError(f"--stop-time {stop_time:g} is not a whole number of steps of "
-                        f"--step-size {step_size:g}")
+        raise UserError(f"stop time {stop_time:g} s is not a whole number of steps of "
+                        f"{step_size:g} s")
     if steps > MAX_STEPS:
-        raise UserError(f"--stop-time {stop_time:g} / --step-size {step_size:g} is {steps} "
+        raise UserError(f"stop time {stop_time:g} s / step size {step_size:g} s is {steps} "
                         f"steps; at most {MAX_STEPS}")
     rows = np.zeros(steps + 1, dtype=[("time", float)] + [(n, float) for n in OUTPUTS])
     with ExtractedFmu(fmu_path) as fmu:
@@ -49,7 +70,7 @@ def plant_step_response(fmu_path: Path, voltage: float = 22.0, stop_time: float 
 def format_table(rows: np.ndarray, every: float = 0.5) -> str:
     """Format the response every ``every`` seconds, speeds in rad/s and deg/s."""
     if not (math.isfinite(every) and every > 0):
-        raise UserError(f"--print-interval: {every!r} must be finite and > 0")
+        raise UserError(f"print interval {every!r} s must be finite and > 0")
     header = (f"{'t [s]':>7} {'omega1 [rad/s]':>15} {'omega2 [rad/s]':>15} "
               f"{'omega2 [deg/s]':>15} {'i_d [A]':>9}")
     lines = [header]

@@ -80,38 +80,38 @@ class RigTest:
     parameters: Mapping[str, float] = field(default_factory=dict)
 
     def problems(self) -> list[str]:
-        """Every inconsistency of the spec, as ``--option: what is wrong``."""
+        """Every inconsistency of the test, as ``attribute: what is wrong``."""
         found = []
-        numbers = {"--duration": self.duration, "--step": self.step, "--noise": self.noise}
-        listed = [("--levels", v) for v in self.levels]
-        listed += [("--switch-times", v) for v in self.switch_times or ()]
+        numbers = {"duration": self.duration, "step": self.step, "noise": self.noise}
+        listed = [("levels", v) for v in self.levels]
+        listed += [("switch_times", v) for v in self.switch_times or ()]
         found += [f"{key}: {value!r} is not finite" for key, value in
                   [*numbers.items(), *listed] if not math.isfinite(value)]
         if found:
             return found
         if self.step <= 0 or self.duration <= 0:
-            found.append("--step and --duration must be > 0")
+            found.append("step and duration must be > 0")
         elif round(self.duration / self.step) < 100:
-            found.append(f"--duration {self.duration} s at --step {self.step} s gives fewer "
+            found.append(f"duration {self.duration} s at step {self.step} s gives fewer "
                          "than 100 samples")
         elif round(self.duration / self.step) > MAX_STEPS:
-            found.append(f"--duration {self.duration} s at --step {self.step} s gives more "
+            found.append(f"duration {self.duration} s at step {self.step} s gives more "
                          f"than {MAX_STEPS} samples")
         if not self.levels:
-            found.append("--levels: give at least one voltage")
+            found.append("levels: give at least one voltage")
         if self.switch_times is not None:
             times = list(self.switch_times)
             if len(times) != len(self.levels) - 1:
-                found.append(f"--switch-times: {len(self.levels) - 1} times needed for "
+                found.append(f"switch_times: {len(self.levels) - 1} times needed for "
                              f"{len(self.levels)} levels, {len(times)} given")
             elif times != sorted(times) or any(t <= 0 or t >= self.duration for t in times):
-                found.append("--switch-times: must increase, inside (0, duration)")
+                found.append("switch_times: must increase, inside (0, duration)")
         if self.smooth < 1:
-            found.append(f"--smooth: {self.smooth} must be >= 1 (1: no smoothing)")
+            found.append(f"smooth: {self.smooth} must be >= 1 (1: no smoothing)")
         if self.noise < 0:
-            found.append(f"--noise: {self.noise} must be >= 0")
+            found.append(f"noise: {self.noise} must be >= 0")
         if self.counts_per_rev < 1:
-            found.append(f"--counts-per-rev: {self.counts_per_rev} must be >= 1")
+            found.append(f"counts_per_rev: {self.counts_per_rev} must be >= 1")
         return found
 
 
