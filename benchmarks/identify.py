@@ -23,7 +23,7 @@ from flexjoint.build import build_fmu, specs
 from flexjoint.cli.identify import EXPECTED_SIMULATIONS, SimulationCounter
 from flexjoint.identification.fit import identify
 from flexjoint.identification.records import record_from_arrays
-from flexjoint.identification.rig_test import RigTest, synthetic_record
+from flexjoint.identification.rig_test import RigTest, run_rig_test
 from flexjoint.process_exit import run_then_exit
 from flexjoint.progress import Progress
 
@@ -47,7 +47,7 @@ def main() -> None:
     """Build, record, identify, print the figures."""
     with tempfile.TemporaryDirectory() as tmp:
         fmu = build_fmu(specs()["FlexibleJointPlant"], Path(tmp))
-        records = {label: synthetic_record(fmu, RigTest(levels=levels))
+        records = {label: run_rig_test(fmu, RigTest(levels=levels))
                    for label, levels in TESTS.items()}
     for label, rows in records.items():
         wall, cpu, sims = time_identification(label, rows)

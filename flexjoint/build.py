@@ -34,8 +34,8 @@ __all__ = [
     "SPEC_FACTORIES",
     "FmuSpec",
     "baked_values",
-    "build_all",
     "build_fmu",
+    "build_fmus",
     "build_script_fmu",
     "bundle_name",
     "bundle_name_in",
@@ -410,6 +410,18 @@ def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -
 
     An FMU built from the present code with a parameter file (``flexjoint build --params``)
     counts as current: its baked values are kept.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The folder of the FMUs (default ``fmus``).
+    models : iterable of str, optional
+        Model names (default: every FMU of :data:`SPEC_FACTORIES`).
+
+    Returns
+    -------
+    dict
+        Model name -> path of its FMU.
     """
     all_specs = specs()
     paths = {}
@@ -421,13 +433,36 @@ def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -
     return paths
 
 
-def build_all(out_dir: Path = FMU_DIR, parameter_file: Path | None = None,
+def build_fmus(out_dir: Path = FMU_DIR, parameter_file: Path | None = None,
               models: Iterable[str] | None = None,
               on_built: Callable[[Path], object] | None = None) -> list[Path]:
     """Build every FMU (or the named ones) into ``out_dir``; return their paths.
 
-    The parameter file is read and checked once, before anything is built; ``on_built`` is
-    called with each FMU's path as it is written (for a progress display).
+    Parameters
+    ----------
+    out_dir : Path
+        The folder to write ``<model>.fmu`` into (default ``fmus``).
+    parameter_file : Path, optional
+        A parameter file (one table per model) whose values become the FMUs' start values;
+        it is read and checked once, before anything is built.
+    models : iterable of str, optional
+        Model names (default: every FMU of :data:`SPEC_FACTORIES`).
+    on_built : callable, optional
+        Called with each FMU's path as it is written (for a progress display).
+
+    Returns
+    -------
+    list of Path
+
+    Raises
+    ------
+    UserError
+        A bad parameter file (a value outside any table, an impossible parameter ...).
+
+    Examples
+    --------
+    >>> build_fmus("fmus", models=["PID"])  # doctest: +SKIP
+    [PosixPath('fmus/PID.fmu')]
     """
     baked = baked_values(parameter_file)
     all_specs = specs()

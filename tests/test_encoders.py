@@ -15,7 +15,7 @@ from flexjoint.identification.rig_test import (
     RigTest,
     measure,
     run_plant_fmu,
-    synthetic_record,
+    run_rig_test,
     voltage_profile,
 )
 
@@ -104,7 +104,7 @@ def test_the_fmu_experiment_matches_the_core_and_the_force_balance(plant_fmu):
     assert np.allclose(states["theta1"], core[:, 0], rtol=1e-9, atol=1e-9)
     assert np.allclose(states["theta2"], core[:, 1], rtol=1e-9, atol=1e-9)
     omega = brentq(lambda w: steady_state_voltage(params, w) - 22.0, 1.0, 200.0)
-    rows = synthetic_record(plant_fmu, spec)
+    rows = run_rig_test(plant_fmu, spec)
     assert rows.dtype.names == ("time", "e_a", "omega1", "omega2")
     assert np.mean(rows["omega1"][-400:]) == pytest.approx(omega, rel=1e-3)
     assert rows["time"][-1] == pytest.approx(10.0) and rows["omega1"][0] == 0.0

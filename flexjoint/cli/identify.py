@@ -114,7 +114,7 @@ def _add_identify(subparsers: Any) -> None:
 def run_experiment(args: argparse.Namespace) -> int:
     """``flexjoint experiment``: run, measure, write the CSV; print a summary line."""
     from flexjoint.build import ensure_built
-    from flexjoint.identification.rig_test import RigTest, synthetic_record, write_record
+    from flexjoint.identification.rig_test import RigTest, run_rig_test, write_record
 
     levels = tuple(args.levels) if args.levels else (args.voltage,)
     spec = RigTest(levels=levels, switch_times=tuple(args.switch_times)
@@ -126,7 +126,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     if problems:
         raise UserError("; ".join(problems))
     fmu = ensure_built(args.fmu_dir, [PLANT])[PLANT]
-    rows = synthetic_record(fmu, spec)
+    rows = run_rig_test(fmu, spec)
     write_record(args.output, rows)
     print(f"written: {args.output} ({len(rows)} samples, levels {list(levels)} V, "
           f"{'encoder counts' if spec.quantize else 'ideal encoders'}, smoothing {spec.smooth})")

@@ -21,13 +21,13 @@ Command = Callable[[argparse.Namespace], int]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from flexjoint.build import build_all, specs
+    from flexjoint.build import build_fmus, specs
     from flexjoint.progress import Progress
 
     models = args.only or list(specs())
     with Progress(len(models), "build") as progress:
-        build_all(args.output_dir, args.params, models,
-                  on_built=lambda path: progress.advance(str(path)))
+        build_fmus(args.output_dir, args.params, models,
+                   on_built=lambda path: progress.advance(str(path)))
     if args.cross_check is not None:
         from flexjoint.interop.cross_check import write_cross_check
         write_cross_check(args.cross_check, {m: args.output_dir / f"{m}.fmu" for m in models})

@@ -33,7 +33,7 @@ from flexjoint.identification.encoders import (
     speeds_from_angles,
 )
 
-__all__ = ["COLUMNS", "RigTest", "measure", "run_plant_fmu", "synthetic_record",
+__all__ = ["COLUMNS", "RigTest", "measure", "run_plant_fmu", "run_rig_test",
            "voltage_profile", "write_record"]
 
 COLUMNS = ("time", "e_a", "omega1", "omega2")
@@ -217,7 +217,7 @@ def measure(theta1: np.ndarray, theta2: np.ndarray, spec: RigTest,
     return moving_average(speeds[0], spec.smooth), moving_average(speeds[1], spec.smooth)
 
 
-def synthetic_record(fmu_path: Path, spec: RigTest) -> np.ndarray:
+def run_rig_test(fmu_path: Path, spec: RigTest) -> np.ndarray:
     """Run the test on the plant FMU and measure it.
 
     Parameters

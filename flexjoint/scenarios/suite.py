@@ -23,8 +23,8 @@ from flexjoint.scenarios.metrics import METRIC_NAMES
 from flexjoint.scenarios.runner import RunResult
 from flexjoint.scenarios.schema import Scenario
 
-__all__ = ["RESULTS_DIR", "SavedResults", "ScenarioResult", "format_table", "read_results",
-           "run_scenarios"]
+__all__ = ["RESULTS_DIR", "SavedResults", "ScenarioResult", "check_scenario", "format_table",
+           "read_results", "run_scenarios"]
 
 RESULTS_DIR = Path("results")
 """Where ``flexjoint run`` writes by default: ``results/`` in the current directory."""
@@ -58,6 +58,36 @@ class SavedResults:
     metrics: dict[str, Any]
     runs: dict[str, np.ndarray]
     """Run name -> structured array with ``time`` first, columns ``instance.variable``."""
+
+
+def check_scenario(path: str | Path, fmu_dir: str | Path = FMU_DIR) -> Scenario:
+    """Load a scenario file and check it against the FMUs it names (built when missing).
+
+    Parameters
+    ----------
+    path : str or Path
+        The scenario file (TOML).
+    fmu_dir : str or Path
+        Where the FMUs are, and are built when missing or outdated.
+
+    Returns
+    -------
+    Scenario
+        The checked scenario, values in SI units.
+
+    Raises
+    ------
+    UserError
+        Every problem at once, each naming the file and the key.
+
+    See Also
+    --------
+    flexjoint.scenarios.schema.load_scenario : the file alone, without the FMUs.
+    """
+    from flexjoint.scenarios.runner import prepare
+
+    [(scenario, _)] = prepare([path], Path(fmu_dir))
+    return scenario
 
 
 def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_DIR,
