@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import logging
 import shutil
 import sys
 import tempfile
@@ -45,6 +46,8 @@ __all__ = [
     "is_current",
     "specs",
 ]
+
+_log = logging.getLogger(__name__)
 
 FMU_DIR = Path("fmus")
 """Where FMUs are written by default: ``fmus/`` in the current directory."""
@@ -422,14 +425,20 @@ def ensure_built(out_dir: Path = FMU_DIR, models: Iterable[str] | None = None) -
     -------
     dict
         Model name -> path of its FMU.
+
+    Notes
+    -----
+    What it builds, and where, is logged (logger ``flexjoint.build``, level INFO); the
+    ``flexjoint`` command prints it on stderr.
     """
     all_specs = specs()
-    paths = {}
-    for name in models or all_specs:
-        path = Path(out_dir) / f"{name}.fmu"
-        if not is_current(all_specs[name], path):
-            build_fmu(all_specs[name], out_dir)
-        paths[name] = path
+    paths = {name: Path(out_dir) / f"{name}.fmu" for name in models or all_specs}
+    missing = [name for name, path in paths.items() if not is_current(all_specs[name], path)]
+    if missing:
+        _log.info("building %s into %s/ (missing or outdated)",
+                  ", ".join(f"{name}.fmu" for name in missing), Path(out_dir).resolve())
+    for name in missing:
+        build_fmu(all_specs[name], out_dir)
     return paths
 
 

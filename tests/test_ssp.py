@@ -131,7 +131,8 @@ def test_a_scenario_of_several_runs_needs_run(fmu_dir, tmp_path, capsys):
     target = tmp_path / "x.ssp"
     assert main(["export-ssp", "scenarios/fig8_step.toml", "-o", str(target),
                  "--fmu-dir", str(fmu_dir)]) == 2
-    assert "--run" in capsys.readouterr().err
+    assert "several runs (fuzzy_pid, pid, open_loop); name the one to export" in \
+        capsys.readouterr().err
     assert main(["export-ssp", "scenarios/fig8_step.toml", "--run", "nope", "-o", str(target),
                  "--fmu-dir", str(fmu_dir)]) == 2
     assert "no run 'nope'" in capsys.readouterr().err

@@ -24,7 +24,7 @@ from flexjoint.progress import Progress
 __all__ = [
     "EXPECTED_SIMULATIONS",
     "SimulationCounter",
-    "add_parsers",
+    "add_parser",
     "run_experiment",
     "run_identify",
 ]
@@ -35,7 +35,7 @@ EXPECTED_SIMULATIONS = 100
 _NOT_CONVERGED = 1
 
 
-def add_parsers(subparsers: Any) -> None:
+def add_parser(subparsers: Any) -> None:
     """Add the ``experiment`` and ``identify`` subcommands to the ``flexjoint`` parser.
 
     Parameters
@@ -81,7 +81,7 @@ def _add_experiment(subparsers: Any) -> None:
     exp.add_argument("--params", type=Path, metavar="FILE.toml",
                      help=f"plant parameters of the simulated rig ([{PLANT}] table)")
     exp.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                     help="where the FMUs are (built when missing or outdated)")
+                     help="where the FMUs are (built when missing or outdated; default fmus)")
     exp.set_defaults(func=run_experiment)
 
 

@@ -22,10 +22,14 @@ from xml.etree import ElementTree as ET
 from fmpy import read_model_description
 
 from flexjoint.atomic import write_atomically
+from flexjoint.build import FMU_DIR
 from flexjoint.cosim.master import Experiment
 from flexjoint.cosim.names import split_name, values_of
+from flexjoint.errors import UserError
+from flexjoint.scenarios.schema import Run, Scenario
 
-__all__ = ["NAMESPACES", "OSP_NAMESPACE", "export_problems", "export_ssp", "system_structure"]
+__all__ = ["NAMESPACES", "OSP_NAMESPACE", "export_problems", "export_scenario", "export_ssp",
+           "pick_run", "system_structure"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 NAMESPACES = {
@@ -213,3 +217,63 @@ def _default_experiment(root: ET.Element, experiment: Experiment) -> None:
     annotation = _sub(_sub(default, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
     _sub(_sub(annotation, "osp:Algorithm"), "osp:FixedStepAlgorithm",
          baseStepSize=repr(float(experiment.step_size)))
+
+
+def pick_run(scenario: Scenario, name: str | None) -> Run:
+    """The run called ``name``, or the only run when ``name`` is None.
+
+    Raises
+    ------
+    UserError
+        No such run, or several runs and no name.
+    """
+    names = [run.name for run in scenario.runs]
+    if name is None and len(names) == 1:
+        return scenario.runs[0]
+    if name is None:
+        raise UserError(f"{scenario.source}: runs: the scenario has several runs "
+                        f"({', '.join(names)}); name the one to export")
+    for run in scenario.runs:
+        if run.name == name:
+            return run
+    raise UserError(f"{scenario.source}: runs: no run '{name}' (runs: {', '.join(names)})")
+
+
+def export_scenario(path: Path, run_name: str | None = None, output: Path | None = None,
+                    fmu_dir: Path = FMU_DIR) -> Path:
+    """Export one run of a scenario file as an SSP 1.0 archive; return the archive's path.
+
+    The run is turned into the master's experiment
+    (:func:`flexjoint.scenarios.runner.experiment_for`), so the archive holds exactly the FMUs,
+    wiring, parameter values and held inputs that ``flexjoint run`` uses.
+
+    Parameters
+    ----------
+    path : Path
+        The scenario file.
+    run_name : str, optional
+        The run (needed when the scenario has several).
+    output : Path, optional
+        The archive (default ``<scenario name>_<run>.ssp`` in the current folder).
+    fmu_dir : Path
+        Where the scenario's FMUs are; missing or outdated ones are built.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    UserError
+        A bad scenario, an unknown run, or a run that SSP 1.0 cannot express.
+    """
+    from flexjoint.scenarios.runner import experiment_for, prepare
+
+    scenario, infos = prepare([path], Path(fmu_dir))[0]
+    run = pick_run(scenario, run_name)
+    experiment = experiment_for(scenario, run, infos[run.name])
+    problems = export_problems(experiment)
+    if problems:
+        raise UserError(f"{scenario.source}: runs.{run.name}: " + "; ".join(problems))
+    target = output or Path(f"{scenario.name}_{run.name}.ssp")
+    return export_ssp(experiment, target, f"{scenario.name}_{run.name}")
