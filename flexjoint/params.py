@@ -1,4 +1,4 @@
-"""Parameter files: TOML with one table per FMU model name (docs/design.md).
+"""Parameter files: TOML with one table per FMU model name.
 
 Example::
 

@@ -3,9 +3,9 @@
 The unknowns are the paper's five (section 3): the stiffness ``K`` of the torsion spring,
 the viscous friction ``C1`` (joint I, shaft) and ``C2`` (joint II), and the Coulomb friction
 torques ``f1``, ``f2``.  The others are known (the paper: inertias from CAD, motor constants
-from the datasheet); they come from ``plant_src.parameters.DEFAULTS`` or a parameter file.
+from the datasheet); they come from ``flexjoint.fmu.plant.parameters.DEFAULTS`` or a parameter file.
 
-The model output is computed by the plant core itself (``plant_src.core``: eqs. 1-10 with
+The model output is computed by the plant core itself (``flexjoint.fmu.plant.core``: eqs. 1-10 with
 stick-slip friction, exact zero-order hold), never by a copy of its equations, and then
 measured as the rig measures: angle differences over each sample period, then the causal
 moving average of :mod:`flexjoint.identification.encoders`.

@@ -1,4 +1,4 @@
-"""Reading and checking an identification record (the CSV of docs/design.md, "File formats").
+"""Reading and checking an identification record: the CSV ``time, e_a, omega1, omega2``.
 
 A record has the columns ``time`` (s), ``e_a`` (V), ``omega1``, ``omega2`` (rad/s), in any
 order, with a header line; other columns are ignored.  It is sampled at one fixed period,

@@ -1,6 +1,6 @@
 """The identification's report: a table, the identifiability statement, the TOML file, plots.
 
-The TOML file is a parameter file (docs/design.md) (``[FlexibleJointPlant]`` with the five
+The TOML file is a parameter file (``[FlexibleJointPlant]`` with the five
 estimates, and the known parameters that differ from the defaults), so ``flexjoint build
 --params`` bakes it into the plant FMU.  The report (estimates, standard errors, RMS errors,
 correlations) heads it as comments: the build accepts only tables named after FMUs.

@@ -6,7 +6,7 @@ plant FMU plays the rig (through fmpy), and :mod:`flexjoint.identification.encod
 Beyond the paper, the voltage may step through several levels (``levels``), which is what
 makes the viscous friction ``C1`` separable from the Coulomb friction ``f1``.
 
-The result is the identification record (``time, e_a, omega1, omega2``; docs/design.md).
+The result is the identification record (the CSV ``time, e_a, omega1, omega2``).
 Row 0 is the start, at rest; ``e_a`` in row k is the voltage held over the sample period
 that ends at row k (row 0: the voltage applied from the start), as the scenario runner
 writes its inputs.
@@ -37,7 +37,7 @@ __all__ = ["COLUMNS", "RigTest", "measure", "run_plant_fmu", "run_rig_test",
            "voltage_profile", "write_record"]
 
 COLUMNS = ("time", "e_a", "omega1", "omega2")
-"""The identification record's columns (docs/design.md, "File formats")."""
+"""The identification record's columns, in the order written."""
 
 
 @dataclass(frozen=True)

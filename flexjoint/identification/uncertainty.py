@@ -4,9 +4,9 @@
   serial correlation (smoothing and count differences correlate neighbouring samples: a
   moving average of N count differences puts -1/2 at lag N), as the sandwich
   ``(J^T J)^-1 J^T S J (J^T J)^-1`` with ``S`` built from the residuals' autocovariances
-  (Bartlett taper).  Per-sample (heteroscedastic) sandwiches were tried and rejected: where
-  a handful of samples carry a parameter (``C1`` in a single-level test), they read the
-  variance off those few residuals and came out several times too small.
+  (Bartlett taper).  Not a per-sample (heteroscedastic) sandwich: where a handful of
+  samples carry a parameter (``C1`` in a single-level test), it reads the variance off those
+  few residuals and comes out several times too small.
 * :func:`information_share`: the same without the first part of the record, which tells
   whether a parameter rests on the start-up transient.
 """

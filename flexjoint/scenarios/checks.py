@@ -20,7 +20,7 @@ from flexjoint.scenarios.schema import Run, Scenario, VarRef
 __all__ = ["FmuInfo", "buildable_models", "check_against_fmus", "fmu_path"]
 
 STEADY_STATE_MODEL = "FlexibleJointPlant"
-"""The model whose steady-state voltage ``steady_state_input`` uses (plant_src.core)."""
+"""The model whose steady-state voltage ``steady_state_input`` uses (flexjoint.fmu.plant.core)."""
 
 
 @dataclass(frozen=True)
