@@ -7,10 +7,11 @@ shows them at work):
 scenarios              :func:`load_scenario`, :func:`check_scenario`, :func:`run_scenarios`,
                        :func:`read_results`, :class:`Scenario`, :class:`ScenarioResult`,
                        :class:`RunResult`, :class:`SavedResults`
-co-simulation          :class:`Master`, :class:`Experiment`, :class:`SimulationError`
-FMUs                   :func:`build_fmus`, :func:`ensure_built`
-identification         :class:`RigTest`, :func:`run_rig_test`, :func:`read_record`,
-                       :func:`identify`
+co-simulation          :class:`Master`, :class:`Experiment`, :class:`StepEvent`,
+                       :class:`NoiseEvent`, :class:`SimulationError`
+FMUs                   :func:`build_fmus`, :func:`ensure_built`, :func:`export_scenario`
+identification         :class:`RigTest`, :func:`run_rig_test`, :func:`write_record`,
+                       :func:`read_record`, :func:`identify`
 studies                :func:`run_sweep`, :class:`Variation`, :class:`Spec`,
                        :func:`tune_controller`
 errors                 :class:`UserError`
@@ -29,6 +30,7 @@ from typing import Any
 __all__ = [
     "Experiment",
     "Master",
+    "NoiseEvent",
     "RigTest",
     "RunResult",
     "SavedResults",
@@ -36,12 +38,14 @@ __all__ = [
     "ScenarioResult",
     "SimulationError",
     "Spec",
+    "StepEvent",
     "UserError",
     "Variation",
     "__version__",
     "build_fmus",
     "check_scenario",
     "ensure_built",
+    "export_scenario",
     "identify",
     "load_scenario",
     "read_record",
@@ -50,6 +54,7 @@ __all__ = [
     "run_scenarios",
     "run_sweep",
     "tune_controller",
+    "write_record",
 ]
 
 try:
@@ -61,6 +66,10 @@ _HOMES = {
     "Experiment": "flexjoint.cosim.master",
     "Master": "flexjoint.cosim.master",
     "SimulationError": "flexjoint.cosim.master",
+    "StepEvent": "flexjoint.cosim.events",
+    "NoiseEvent": "flexjoint.cosim.events",
+    "export_scenario": "flexjoint.interop.ssp",
+    "write_record": "flexjoint.identification.rig_test",
     "RigTest": "flexjoint.identification.rig_test",
     "run_rig_test": "flexjoint.identification.rig_test",
     "read_record": "flexjoint.identification.records",
