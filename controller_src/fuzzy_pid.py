@@ -10,7 +10,6 @@ are ``K = max(0, K0 + dK)``. The PID then runs with these gains (see :mod:`.pid`
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import NamedTuple
 
 from .fuzzy import infer
 from .pid import (
@@ -27,11 +26,7 @@ from .pid import (
 
 __all__ = [
     "FUZZY_PARAMETER_RULES",
-    "FuzzyGains",
     "FuzzyPidLaw",
-    "FuzzyPidStep",
-    "fuzzy_gains",
-    "fuzzy_pid_step",
     "validate_fuzzy_pid_parameters",
 ]
 
@@ -46,32 +41,6 @@ FUZZY_PARAMETER_RULES: dict[str, str] = {
 """What each parameter of the ``FuzzyPID`` controller must be."""
 
 
-class FuzzyGains(NamedTuple):
-    """The fuzzy increments and the gains in force (eqs. 15-17)."""
-
-    dKp: float
-    dKi: float
-    dKd: float
-    Kp: float
-    Ki: float
-    Kd: float
-
-
-class FuzzyPidStep(NamedTuple):
-    """Result of one fuzzy-PID step."""
-
-    u: float
-    """The command held over the step, on [-u_max, u_max] (V)."""
-    e: float
-    """The error ``omega_ref - omega2`` (rad/s)."""
-    de: float
-    """The rate the PID used, ``-dd`` of the fuzzy inputs (rad/s^2)."""
-    gains: FuzzyGains
-    """Increments and gains of this step."""
-    state: PidState
-    """The state for the next step."""
-
-
 _LAW_PARAMETERS = ("Kp0", "Ki0", "Kd0", "q_e", "q_de", "s_Kp", "s_Ki", "s_Kd", "k_sync", "u_max",
                    "tau_de")
 """The parameters of :class:`FuzzyPidLaw`, named as in the FMU."""
@@ -82,15 +51,18 @@ class FuzzyPidLaw:
 
     The controller FMU and the closed loop build one when the parameters are set or change,
     so a step passes only the inputs and gets plain tuples back (no keyword call, no named
-    tuple but the state).  :func:`fuzzy_gains` and :func:`fuzzy_pid_step` are the same
-    schedule and law for one call.
+    tuple but the state).
 
     Parameters
     ----------
-    Kp0, Ki0, Kd0, q_e, q_de, s_Kp, s_Ki, s_Kd : float
-        See :func:`fuzzy_gains`.
+    Kp0, Ki0, Kd0 : float
+        The initial gains K'p, K'i, K'd.
+    q_e, q_de : float
+        Quantisation factors: the engine gets ``clip(q_e*d, -3, 3)``, ``clip(q_de*dd, -3, 3)``.
+    s_Kp, s_Ki, s_Kd : float
+        Scale factors from the universe [-3, 3] to the increments: ``dK = s_K * y_K``.
     k_sync, u_max, tau_de : float
-        See :func:`.pid.pid_output` and :func:`.pid.error_rate`.
+        As in :class:`.pid.PidLaw`.
     """
 
     __slots__ = ("k_sync", "kd0", "ki0", "kp0", "q_de", "q_e", "s_kd", "s_ki", "s_kp", "tau_de",
@@ -111,10 +83,18 @@ class FuzzyPidLaw:
         return cls(**{name: params[name] for name in _LAW_PARAMETERS})
 
     def gains(self, d: float, dd: float) -> Gains:
-        """The gain schedule of eqs. (15)-(17) for deviation ``d`` and rate ``dd``.
+        """The gain schedule: Table 1's increments added to the initial gains (eqs. 15-17).
 
-        Returns ``(dKp, dKi, dKd, Kp, Ki, Kd)`` with ``dK = s_K * y_K`` and
-        ``K = max(0, K0 + dK)``.
+        Parameters
+        ----------
+        d, dd : float
+            Speed deviation ``-e`` (rad/s) and its rate ``-de`` (rad/s^2).
+
+        Returns
+        -------
+        Gains
+            ``(dKp, dKi, dKd, Kp, Ki, Kd)`` with ``dK = s_K * y_K`` and
+            ``K = max(0, K0 + dK)``.
         """
         y_p, y_i, y_d = infer(self.q_e * d, self.q_de * dd)  # infer clips to [-3, 3]
         d_kp, d_ki, d_kd = self.s_kp * y_p, self.s_ki * y_i, self.s_kd * y_d
@@ -127,98 +107,31 @@ class FuzzyPidLaw:
 
     def step(self, state: PidState, omega_ref: float, omega2: float, omega1: float, h: float
              ) -> LawStep:
-        """One step from ``state``: error and rate, gain schedule on ``(-e, -de)``, PID law."""
+        """One step of the fuzzy PID: error and rate, :meth:`gains` on ``(-e, -de)``, then
+        :func:`.pid.pid_law` with the scheduled gains.
+
+        Parameters
+        ----------
+        state : PidState
+            The state from the last step (``PidState()`` before the first).
+        omega_ref, omega2, omega1 : float
+            Setpoint and measured speeds of joints II and I (rad/s).
+        h : float
+            Communication step (s), > 0.
+
+        Returns
+        -------
+        LawStep
+            ``(u, e, de, gains, next state)``: the command, the error, the rate used (``-dd``
+            of the fuzzy inputs), the increments and gains of this step and the state for the
+            next step.
+        """
         e = speed_error(omega_ref, omega2)
         de = error_rate(state, e, h=h, tau_de=self.tau_de)
         gains = self.gains(-e, -de)
         u, next_state = pid_law(state, e, de, h, gains[3], gains[4], gains[5],
                                 self.k_sync * (omega1 - omega2), self.u_max)
         return u, e, de, gains, next_state
-
-
-def fuzzy_gains(
-    d: float,
-    dd: float,
-    *,
-    q_e: float,
-    q_de: float,
-    s_Kp: float,
-    s_Ki: float,
-    s_Kd: float,
-    Kp0: float,
-    Ki0: float,
-    Kd0: float,
-) -> FuzzyGains:
-    """The gain schedule: Table 1's increments added to the initial gains (eqs. 15-17).
-
-    Parameters
-    ----------
-    d, dd : float
-        Speed deviation ``-e`` (rad/s) and its rate ``-de`` (rad/s^2).
-    q_e, q_de : float
-        Quantisation factors: the engine gets ``clip(q_e*d, -3, 3)``, ``clip(q_de*dd, -3, 3)``.
-    s_Kp, s_Ki, s_Kd : float
-        Scale factors from the universe [-3, 3] to the increments: ``dK = s_K * y_K``.
-    Kp0, Ki0, Kd0 : float
-        The initial gains K'p, K'i, K'd.
-
-    Returns
-    -------
-    FuzzyGains
-        ``(dKp, dKi, dKd, Kp, Ki, Kd)`` with ``K = max(0, K0 + dK)``.
-    """
-    law = FuzzyPidLaw(Kp0=Kp0, Ki0=Ki0, Kd0=Kd0, q_e=q_e, q_de=q_de, s_Kp=s_Kp, s_Ki=s_Ki,
-                      s_Kd=s_Kd)
-    return FuzzyGains(*law.gains(d, dd))
-
-
-def fuzzy_pid_step(
-    state: PidState,
-    *,
-    omega_ref: float,
-    omega2: float,
-    omega1: float,
-    h: float,
-    Kp0: float,
-    Ki0: float,
-    Kd0: float,
-    q_e: float,
-    q_de: float,
-    s_Kp: float,
-    s_Ki: float,
-    s_Kd: float,
-    k_sync: float = 0.0,
-    u_max: float = U_MAX,
-    tau_de: float = 0.0,
-) -> FuzzyPidStep:
-    """One step of the fuzzy PID: error and rate, gain schedule, then the PID core.
-
-    Parameters
-    ----------
-    state : PidState
-        The state from the last step (``PidState()`` before the first).
-    omega_ref, omega2, omega1 : float
-        Setpoint and measured speeds of joints II and I (rad/s).
-    h : float
-        Communication step (s), > 0.
-    Kp0, Ki0, Kd0, q_e, q_de, s_Kp, s_Ki, s_Kd : float
-        See :func:`fuzzy_gains`.
-    k_sync, u_max, tau_de : float
-        See :func:`.pid.pid_output` and :func:`.pid.error_rate`.
-
-    Returns
-    -------
-    FuzzyPidStep
-        The command, the error, the rate used, the gains and the next state.
-
-    See Also
-    --------
-    FuzzyPidLaw : the same law with the parameters bound, for many steps.
-    """
-    law = FuzzyPidLaw(Kp0=Kp0, Ki0=Ki0, Kd0=Kd0, q_e=q_e, q_de=q_de, s_Kp=s_Kp, s_Ki=s_Ki,
-                      s_Kd=s_Kd, k_sync=k_sync, u_max=u_max, tau_de=tau_de)
-    u, e, de, gains, next_state = law.step(state, omega_ref, omega2, omega1, h)
-    return FuzzyPidStep(u, e, de, FuzzyGains(*gains), next_state)
 
 
 def validate_fuzzy_pid_parameters(params: Mapping[str, object]) -> list[str]:

@@ -38,11 +38,8 @@ __all__ = [
     "LawStep",
     "PidLaw",
     "PidState",
-    "PidStep",
     "error_rate",
     "pid_law",
-    "pid_output",
-    "pid_step",
     "speed_error",
     "validate_parameters",
 ]
@@ -111,19 +108,6 @@ class PidState(NamedTuple):
         return cls(floats[0], floats[1], floats[2], floats[3] == 1.0)
 
 
-class PidStep(NamedTuple):
-    """Result of one PID step."""
-
-    u: float
-    """The command held over the step, on [-u_max, u_max] (V)."""
-    e: float
-    """The error ``omega_ref - omega2`` (rad/s)."""
-    de: float
-    """The rate the PID used: filtered, 0 on the first step (rad/s^2)."""
-    state: PidState
-    """The state for the next step."""
-
-
 def speed_error(omega_ref: float, omega2: float) -> float:
     """The error ``e = omega_ref - omega2`` (rad/s) that the PID acts on."""
     return omega_ref - omega2
@@ -158,48 +142,6 @@ def error_rate(state: PidState, e: float, *, h: float, tau_de: float = 0.0) -> f
     return state.de_filt + alpha * (raw - state.de_filt)
 
 
-def pid_output(
-    state: PidState,
-    e: float,
-    de: float,
-    *,
-    h: float,
-    Kp: float,
-    Ki: float,
-    Kd: float,
-    omega1: float,
-    omega2: float,
-    k_sync: float = 0.0,
-    u_max: float = U_MAX,
-) -> PidStep:
-    """The saturated command and the next state, from the error and the rate to use.
-
-    Parameters
-    ----------
-    state : PidState
-        The state from the last step.
-    e, de : float
-        This step's error and the rate from :func:`error_rate`.
-    h : float
-        Communication step (s).
-    Kp, Ki, Kd : float
-        The gains in force this step.
-    omega1, omega2 : float
-        Measured speeds of joints I and II (rad/s), for the ``k_sync`` term.
-    k_sync : float
-        Gain on the speed difference (V.s/rad).
-    u_max : float
-        Voltage limit (V), > 0.
-
-    Returns
-    -------
-    PidStep
-        ``u`` with anti-windup (see the module docstring), ``e``, ``de`` and the new state.
-    """
-    u, state = pid_law(state, e, de, h, Kp, Ki, Kd, k_sync * (omega1 - omega2), u_max)
-    return PidStep(u, e, de, state)
-
-
 def pid_law(state: PidState, e: float, de: float, h: float, Kp: float, Ki: float, Kd: float,
             sync: float, u_max: float) -> tuple[float, PidState]:
     """The PID law with anti-windup (the module docstring): the command and the next state.
@@ -208,10 +150,16 @@ def pid_law(state: PidState, e: float, de: float, h: float, Kp: float, Ki: float
     ----------
     state : PidState
         The state from the last step.
-    e, de, h, Kp, Ki, Kd, u_max : float
-        As in :func:`pid_output`.
+    e, de : float
+        This step's error (rad/s) and the rate from :func:`error_rate` (rad/s^2).
+    h : float
+        Communication step (s).
+    Kp, Ki, Kd : float
+        The gains in force this step.
     sync : float
         The speed-difference term ``k_sync * (omega1 - omega2)``, subtracted from the output.
+    u_max : float
+        Voltage limit (V), > 0.
 
     Returns
     -------
@@ -254,14 +202,19 @@ class PidLaw:
 
     The controller FMU and the closed loop build one when the parameters are set or change,
     so a step passes only the inputs and gets plain tuples back (no keyword call, no named
-    tuple but the state).  :func:`pid_step` is the same law for one step.
+    tuple but the state).
 
     Parameters
     ----------
     Kp, Ki, Kd : float
         Gains.
-    k_sync, u_max, tau_de : float
-        See :func:`pid_output` and :func:`error_rate`.
+    k_sync : float
+        Gain on the speed difference ``omega1 - omega2`` (V.s/rad), subtracted from the output.
+    u_max : float
+        Voltage limit (V), > 0: the command lies on ``[-u_max, u_max]``, with the anti-windup
+        of :func:`pid_law`.
+    tau_de : float
+        Time constant of the error-rate filter (s); 0 = none (see :func:`error_rate`).
     """
 
     __slots__ = ("_gains", "k_sync", "kd", "ki", "kp", "tau_de", "u_max")
@@ -281,55 +234,29 @@ class PidLaw:
 
     def step(self, state: PidState, omega_ref: float, omega2: float, omega1: float, h: float
              ) -> LawStep:
-        """One step from ``state``; the gains are the fixed ones (no increments)."""
+        """One step of the fixed-gain PID: error, rate, then :func:`pid_law`.
+
+        Parameters
+        ----------
+        state : PidState
+            The state from the last step (``PidState()`` before the first).
+        omega_ref, omega2, omega1 : float
+            Setpoint and measured speeds of joints II and I (rad/s).
+        h : float
+            Communication step (s), > 0.
+
+        Returns
+        -------
+        LawStep
+            ``(u, e, de, gains, next state)``: the command, the error, the rate used, the
+            fixed gains ``(0, 0, 0, Kp, Ki, Kd)`` (no increments) and the state for the next
+            step.
+        """
         e = speed_error(omega_ref, omega2)
         de = error_rate(state, e, h=h, tau_de=self.tau_de)
         u, next_state = pid_law(state, e, de, h, self.kp, self.ki, self.kd,
                                 self.k_sync * (omega1 - omega2), self.u_max)
         return u, e, de, self._gains, next_state
-
-
-def pid_step(
-    state: PidState,
-    *,
-    omega_ref: float,
-    omega2: float,
-    omega1: float,
-    h: float,
-    Kp: float,
-    Ki: float,
-    Kd: float,
-    k_sync: float = 0.0,
-    u_max: float = U_MAX,
-    tau_de: float = 0.0,
-) -> PidStep:
-    """One step of the fixed-gain PID: error, rate, then :func:`pid_output`'s law.
-
-    Parameters
-    ----------
-    state : PidState
-        The state from the last step (``PidState()`` before the first).
-    omega_ref, omega2, omega1 : float
-        Setpoint and measured speeds of joints II and I (rad/s).
-    h : float
-        Communication step (s), > 0.
-    Kp, Ki, Kd : float
-        Gains.
-    k_sync, u_max, tau_de : float
-        See :func:`pid_output` and :func:`error_rate`.
-
-    Returns
-    -------
-    PidStep
-        The command, the error, the rate used and the next state.
-
-    See Also
-    --------
-    PidLaw : the same law with the parameters bound, for many steps.
-    """
-    law = PidLaw(Kp=Kp, Ki=Ki, Kd=Kd, k_sync=k_sync, u_max=u_max, tau_de=tau_de)
-    u, e, de, _, next_state = law.step(state, omega_ref, omega2, omega1, h)
-    return PidStep(u, e, de, next_state)
 
 
 def validate_parameters(

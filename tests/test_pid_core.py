@@ -4,26 +4,39 @@ from __future__ import annotations
 
 import json
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 from flexjoint.fmu.controller import fuzzy
-from flexjoint.fmu.controller.fuzzy_pid import (
-    fuzzy_gains,
-    fuzzy_pid_step,
-    validate_fuzzy_pid_parameters,
-)
-from flexjoint.fmu.controller.pid import PidState, pid_step, validate_parameters
+from flexjoint.fmu.controller.fuzzy_pid import FuzzyPidLaw, validate_fuzzy_pid_parameters
+from flexjoint.fmu.controller.pid import Gains, PidLaw, PidState, validate_parameters
 
 H = 0.005
 FUZZY = {"q_e": 0.2, "q_de": 0.01, "s_Kp": 0.3, "s_Ki": 1.0, "s_Kd": 0.002}
 
 
+class Step(NamedTuple):
+    """A law's ``step`` result with its fields named."""
+
+    u: float
+    e: float
+    de: float
+    gains: Gains
+    state: PidState
+
+
+def _step(law, state, omega_ref, omega2, omega1, h=H):
+    """One step of ``law`` (a :class:`PidLaw` or :class:`FuzzyPidLaw`) from ``state``."""
+    return Step(*law.step(state, omega_ref, omega2, omega1, h))
+
+
 def _run(errors, **kwargs):
     """PID steps on the error sequence ``errors`` (omega_ref = e, omega2 = omega1 = 0)."""
+    law = PidLaw(**kwargs)
     state, steps = PidState(), []
     for e in errors:
-        step = pid_step(state, omega_ref=float(e), omega2=0.0, omega1=0.0, h=H, **kwargs)
+        step = _step(law, state, float(e), 0.0, 0.0)
         steps.append(step)
         state = step.state
     return steps
@@ -31,19 +44,10 @@ def _run(errors, **kwargs):
 
 def test_proportional_only_is_the_clipped_proportional_term():
     rng = np.random.default_rng(1)
+    law = PidLaw(Kp=0.7, Ki=0.0, Kd=0.0, u_max=24.0)
     state = PidState()
     for omega_ref, omega2, omega1 in rng.uniform(-80.0, 80.0, size=(500, 3)):
-        step = pid_step(
-            state,
-            omega_ref=omega_ref,
-            omega2=omega2,
-            omega1=omega1,
-            h=H,
-            Kp=0.7,
-            Ki=0.0,
-            Kd=0.0,
-            u_max=24.0,
-        )
+        step = _step(law, state, omega_ref, omega2, omega1)
         assert step.u == max(-24.0, min(24.0, 0.7 * (omega_ref - omega2)))
         state = step.state
 
@@ -52,20 +56,13 @@ def test_output_never_leaves_the_limits():
     rng = np.random.default_rng(2)
     state = fuzzy_state = PidState()
     for k in range(3000):
-        gains = dict(zip(("Kp", "Ki", "Kd"), rng.uniform(-50.0, 50.0, 3), strict=True))
+        gains = dict(zip(("Kp0", "Ki0", "Kd0"), rng.uniform(-50.0, 50.0, 3), strict=True))
         speeds = rng.uniform(-100.0, 100.0, 3)
-        inputs = dict(zip(("omega_ref", "omega2", "omega1"), speeds, strict=True))
-        common = {"h": H, "k_sync": rng.uniform(0, 5), "u_max": 12.0, "tau_de": 0.01 * (k % 2)}
-        step = pid_step(state, **inputs, **gains, **common)
-        fuzzy_step = fuzzy_pid_step(
-            fuzzy_state,
-            **inputs,
-            Kp0=gains["Kp"],
-            Ki0=gains["Ki"],
-            Kd0=gains["Kd"],
-            **FUZZY,
-            **common,
-        )
+        common = {"k_sync": rng.uniform(0, 5), "u_max": 12.0, "tau_de": 0.01 * (k % 2)}
+        params = {**gains, **common}
+        step = _step(PidLaw.from_parameters(params), state, *speeds)
+        fuzzy_law = FuzzyPidLaw.from_parameters({**params, **FUZZY})
+        fuzzy_step = _step(fuzzy_law, fuzzy_state, *speeds)
         assert abs(step.u) <= 12.0 and abs(fuzzy_step.u) <= 12.0
         state, fuzzy_state = step.state, fuzzy_step.state
 
@@ -89,11 +86,11 @@ def test_integrator_does_not_wind_up_in_a_long_saturation():
 
 def test_anti_windup_only_blocks_integration_in_the_direction_of_the_error():
     start = PidState(integral=1.0, e_prev=0.0, de_filt=0.0, started=True)
-    common = {"h": H, "Kp": 0.0, "Ki": 2.0, "Kd": 0.0, "k_sync": 10.0, "u_max": 24.0}
+    law = PidLaw(Kp=0.0, Ki=2.0, Kd=0.0, k_sync=10.0, u_max=24.0)
     # omega1 - omega2 = -10 saturates u high (+100 V) whatever the error:
-    blocked = pid_step(start, omega_ref=13.0, omega2=10.0, omega1=0.0, **common)
+    blocked = _step(law, start, omega_ref=13.0, omega2=10.0, omega1=0.0)
     assert blocked.u == 24.0 and blocked.state.integral == 1.0  # e = +3: blocked
-    kept = pid_step(start, omega_ref=7.0, omega2=10.0, omega1=0.0, **common)
+    kept = _step(law, start, omega_ref=7.0, omega2=10.0, omega1=0.0)
     assert kept.u == 24.0 and kept.state.integral == pytest.approx(1.0 + 2.0 * -3.0 * H)
 
 
@@ -130,25 +127,14 @@ def test_a_change_of_ki_does_not_kick_the_output():
     # only 5*2*h = 0.05 (a Ki*integral(e) form would jump by (5 - 1)*1 = 4).
     before = _run([2.0] * 100, Kp=1.0, Ki=1.0, Kd=0.0)[-1]
     assert before.state.integral == pytest.approx(1.0, rel=1e-12)
-    after = pid_step(
-        before.state, omega_ref=2.0, omega2=0.0, omega1=0.0, h=H, Kp=1.0, Ki=5.0, Kd=0.0
-    )
+    after = _step(PidLaw(Kp=1.0, Ki=5.0, Kd=0.0), before.state, 2.0, 0.0, 0.0)
     assert after.u - before.u == pytest.approx(5.0 * 2.0 * H, rel=1e-9)
 
 
 def test_speed_difference_term_opposes_joint_one_running_ahead():
+    law = PidLaw(Kp=0.0, Ki=0.0, Kd=0.0, k_sync=0.5)
     for omega1, expected in ((12.0, -1.0), (8.0, 1.0)):
-        step = pid_step(
-            PidState(),
-            omega_ref=10.0,
-            omega2=10.0,
-            omega1=omega1,
-            h=H,
-            Kp=0.0,
-            Ki=0.0,
-            Kd=0.0,
-            k_sync=0.5,
-        )
+        step = _step(law, PidState(), omega_ref=10.0, omega2=10.0, omega1=omega1)
         assert step.u == expected
 
 
@@ -157,37 +143,34 @@ def test_gain_schedule_is_k0_plus_scaled_engine_output_floored_at_zero():
     floored = 0
     for d, dd, q_e, q_de, s_p, s_i, s_d, k_p, k_i, k_d in rng.uniform(-1, 1, (400, 10)):
         d, dd, q_e, q_de = 40 * d, 4000 * dd, abs(q_e), 0.01 * abs(q_de)
-        g = fuzzy_gains(
-            d, dd, q_e=q_e, q_de=q_de, s_Kp=s_p, s_Ki=s_i, s_Kd=s_d, Kp0=k_p, Ki0=k_i, Kd0=k_d
+        law = FuzzyPidLaw(
+            q_e=q_e, q_de=q_de, s_Kp=s_p, s_Ki=s_i, s_Kd=s_d, Kp0=k_p, Ki0=k_i, Kd0=k_d
         )
+        d_kp, d_ki, d_kd, kp, ki, kd = law.gains(d, dd)
         y = fuzzy.infer(float(np.clip(q_e * d, -3, 3)), float(np.clip(q_de * dd, -3, 3)))
-        assert (g.dKp, g.dKi, g.dKd) == (s_p * y[0], s_i * y[1], s_d * y[2])
-        assert (g.Kp, g.Ki, g.Kd) == (
-            max(0.0, k_p + g.dKp),
-            max(0.0, k_i + g.dKi),
-            max(0.0, k_d + g.dKd),
+        assert (d_kp, d_ki, d_kd) == (s_p * y[0], s_i * y[1], s_d * y[2])
+        assert (kp, ki, kd) == (
+            max(0.0, k_p + d_kp),
+            max(0.0, k_i + d_ki),
+            max(0.0, k_d + d_kd),
         )
-        floored += (k_p + g.dKp < 0) + (k_i + g.dKi < 0) + (k_d + g.dKd < 0)
+        floored += (k_p + d_kp < 0) + (k_i + d_ki < 0) + (k_d + d_kd < 0)
     assert floored > 20  # the floor at 0 was exercised
 
 
-def test_fuzzy_pid_step_is_the_pid_core_with_the_scheduled_gains():
+def test_fuzzy_pid_law_is_the_pid_law_with_the_scheduled_gains():
     rng = np.random.default_rng(8)
     state = PidState()
     k0 = {"Kp0": 0.5, "Ki0": 2.0, "Kd0": 0.01}
+    common = {"k_sync": 0.2, "tau_de": 0.01}
+    law = FuzzyPidLaw(**k0, **FUZZY, **common)
+    schedule = FuzzyPidLaw(**k0, **FUZZY)  # the gain schedule alone
     for omega2, omega1 in rng.uniform(0.0, 40.0, size=(200, 2)):
-        common = {
-            "omega_ref": 34.9,
-            "omega2": omega2,
-            "omega1": omega1,
-            "h": H,
-            "k_sync": 0.2,
-            "tau_de": 0.01,
-        }
-        step = fuzzy_pid_step(state, **common, **k0, **FUZZY)
-        gains = fuzzy_gains(-step.e, -step.de, **FUZZY, **k0)
+        step = _step(law, state, 34.9, omega2, omega1)
+        gains = schedule.gains(-step.e, -step.de)
         assert step.gains == gains
-        plain = pid_step(state, **common, Kp=gains.Kp, Ki=gains.Ki, Kd=gains.Kd)
+        _, _, _, kp, ki, kd = gains
+        plain = _step(PidLaw(Kp=kp, Ki=ki, Kd=kd, **common), state, 34.9, omega2, omega1)
         assert (step.u, step.e, step.de, step.state) == (plain.u, plain.e, plain.de, plain.state)
         state = step.state
 
@@ -195,12 +178,12 @@ def test_fuzzy_pid_step_is_the_pid_core_with_the_scheduled_gains():
 def test_a_slow_joint_falls_on_the_nb_row():
     # Joint II far below the setpoint: d = -e <= -3/q_e, dd = 0 on the first step: row NB,
     # column Z of Table 1 (PM, NM, NB) dominates: more Kp, less Ki (the paper's rule 1).
-    step = fuzzy_pid_step(
-        PidState(), omega_ref=34.9, omega2=0.0, omega1=0.0, h=H, Kp0=1.0, Ki0=1.0, Kd0=1.0, **FUZZY
-    )
+    law = FuzzyPidLaw(Kp0=1.0, Ki0=1.0, Kd0=1.0, **FUZZY)
+    step = _step(law, PidState(), omega_ref=34.9, omega2=0.0, omega1=0.0)
+    d_kp, d_ki = step.gains[:2]
     y = fuzzy.infer(-3.0, 0.0)
-    assert step.gains.dKp == FUZZY["s_Kp"] * y[0] and y[0] > 1.9
-    assert step.gains.dKi == FUZZY["s_Ki"] * y[1] and y[1] < -1.9
+    assert d_kp == FUZZY["s_Kp"] * y[0] and y[0] > 1.9
+    assert d_ki == FUZZY["s_Ki"] * y[1] and y[1] < -1.9
 
 
 def test_state_round_trips_through_json():

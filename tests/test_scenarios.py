@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from flexjoint.fmu.controller.fuzzy_pid import fuzzy_pid_step
+from flexjoint.fmu.controller.fuzzy_pid import FuzzyPidLaw
 from flexjoint.fmu.controller.pid import PidState
 from flexjoint.fmu.controller.variables import FUZZY_DEFAULTS
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model
@@ -31,17 +31,14 @@ def hand_coupled_fuzzy_loop(steps: int, h: float) -> tuple[np.ndarray, np.ndarra
     """omega2 and e_a of the cores coupled by hand: controller at t_k, then plant over h."""
     plant = PlantIntegrator(build_model())
     state = PidState()
-    gains = {k: FUZZY_DEFAULTS[k] for k in ("Kp0", "Ki0", "Kd0", "q_e", "q_de", "s_Kp",
-                                            "s_Ki", "s_Kd", "k_sync", "u_max", "tau_de")}
+    law = FuzzyPidLaw.from_parameters(FUZZY_DEFAULTS)
     omega2, voltage = [0.0], [0.0]
     for _ in range(steps):
         x = plant.x
-        step = fuzzy_pid_step(state, omega_ref=OMEGA_REF, omega2=x[3], omega1=x[1], h=h,
-                              **gains)
-        state = step.state
-        plant.step(step.u, 0.0, h)
+        u, _, _, _, state = law.step(state, OMEGA_REF, x[3], x[1], h)
+        plant.step(u, 0.0, h)
         omega2.append(plant.x[3])
-        voltage.append(step.u)
+        voltage.append(u)
     return np.array(omega2), np.array(voltage)
 
 
