@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = sorted((ROOT / "docs").glob("*.md"))
-BLOCK = re.compile(r"^```python\n(.*?)^```", re.M | re.S)
+BLOCK = re.compile(r"^```python\n(.*?)^```", re.MULTILINE | re.DOTALL)
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
 
@@ -33,7 +33,7 @@ def test_the_api_page_has_examples_to_run() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("code", [code for _, code in BLOCKS], ids=[name for name, _ in BLOCKS])
 def test_every_python_block_in_the_docs_runs_from_the_repository_root(code: str) -> None:
-    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, check=False,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip(), "a docs example should show what it gives"
@@ -57,7 +57,7 @@ def test_the_readme_is_a_front_door() -> None:
 def test_the_project_cites_no_file_it_does_not_have_and_tells_no_history() -> None:
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
                              check=True).stdout.split()
-    pattern = re.compile(r"session [0-9]|DESIGN\.md|STYLE\.md|\.\./shared", re.I)
+    pattern = re.compile(r"session [0-9]|DESIGN\.md|STYLE\.md|\.\./shared", re.IGNORECASE)
     hits = []
     for name in tracked:
         path = ROOT / name
