@@ -71,12 +71,13 @@ def test_a_command_run_elsewhere_says_where_it_builds_the_fmus(tmp_path: Path) -
     shutil.copy(ROOT / "scenarios" / "id_step_22V.toml", scenario)
     text = scenario.read_text().replace("stop_time = 10.0", "stop_time = 0.05")
     scenario.write_text(text)
-    done = subprocess.run([sys.executable, "-m", "flexjoint", "run", "step.toml", "-o", "out"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    command = [sys.executable, "-m", "flexjoint", "run", "step.toml", "-o", "out"]
+    done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          check=False)
     assert done.returncode == 0, done.stderr
     note = f"flexjoint run: building FlexibleJointPlant.fmu into {tmp_path / 'fmus'}/"
     assert note in done.stderr
     assert (tmp_path / "fmus" / "FlexibleJointPlant.fmu").is_file()
-    again = subprocess.run([sys.executable, "-m", "flexjoint", "run", "step.toml", "-o", "out"],
-                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    again = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                           check=False)
     assert again.returncode == 0 and "building" not in again.stderr

@@ -50,7 +50,7 @@ def test_the_installed_wheel_imports_its_cores_and_builds_an_fmu(wheel: Path,
     )
     env = {**os.environ, "PYTHONPATH": str(target)}
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr
     core_file, missing, fmu = done.stdout.splitlines()
     assert Path(core_file).is_relative_to(target)
@@ -66,9 +66,9 @@ def test_a_checkout_maps_the_source_folders_into_the_package(tmp_path: Path) -> 
     code = ("import flexjoint.fmu.plant.core as p, flexjoint.fmu.controller.fuzzy as c\n"
             "print(p.__file__); print(c.__file__)")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-S", "-c", "import sys; sys.path[:0] = "
-                           f"[{str(ROOT)!r}] + {sys.path[1:]!r}; exec({code!r})"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    without_site = f"import sys; sys.path[:0] = [{str(ROOT)!r}] + {sys.path[1:]!r}; exec({code!r})"
+    done = subprocess.run([sys.executable, "-S", "-c", without_site], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     plant, controller = done.stdout.splitlines()
     assert Path(plant) == ROOT / "plant_src" / "core.py"
