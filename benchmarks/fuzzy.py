@@ -1,9 +1,9 @@
 """Benchmarks of the controller cores: the fuzzy engine of Table 1 against simpful.
 
-Run as ``python benchmarks/fuzzy.py``. It times ``flexjoint.fmu.controller.fuzzy.infer`` and simpful's
-Sugeno inference of the same rule base (eq. 22) on the same random inputs in one run, prints
-the cost per inference of both, their ratio and the largest difference of their results, and
-exits with status 1 if the results differ by more than 1e-12.
+Run as ``python benchmarks/fuzzy.py``. It times ``flexjoint.fmu.controller.fuzzy.infer`` and
+simpful's Sugeno inference of the same rule base (eq. 22) on the same random inputs in one run,
+prints the cost per inference of both, their ratio and the largest difference of their
+results, and exits with status 1 if the results differ by more than 1e-12.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ import simpful as sf
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-fuzzy = importlib.import_module("flexjoint.fmu.controller.fuzzy")  # once the checkout is on the path
+# imported once the checkout is on the path
+fuzzy = importlib.import_module("flexjoint.fmu.controller.fuzzy")
 run_then_exit = importlib.import_module("flexjoint.process_exit").run_then_exit
 
 N_INPUTS = 1000

@@ -2,8 +2,8 @@
 
 Prints: the steps run, whether every output stayed finite, the largest deviation of joint
 II's speed from the setpoint after the first second (in % of the setpoint), and the wall
-time per step over the first and the last 10 % of the steps (median over 100-step chunks; their ratio: target 1, a
-cost that grows with the run's length would show here).
+time per step over the first and the last 10 % of the steps (median over 100-step chunks; their
+ratio: target 1, a cost that grows with the run's length would show here).
 
 Run: ``python benchmarks/long_run.py [SECONDS]`` (default 3600 s: 720,000 steps of 5 ms).
 """

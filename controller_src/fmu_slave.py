@@ -1,4 +1,4 @@
-"""The pythonfmu slaves ``PID`` and ``FuzzyPID``: thin shells over :mod:`.pid` and :mod:`.fuzzy_pid`.
+"""The pythonfmu slaves ``PID`` and ``FuzzyPID``: thin shells over the PID and fuzzy PID cores.
 
 This module only runs inside the built FMUs, where ``flexjoint build`` places this package
 beside the shared FMI shell under one bundle package (hence the ``..`` import).  The

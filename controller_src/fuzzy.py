@@ -211,7 +211,7 @@ def _centre_average(mu_x: np.ndarray, mu_y: np.ndarray) -> np.ndarray:
 
 
 def _memberships(v: float, k: int) -> tuple[tuple[float, int], ...]:
-    """``(membership, set index)`` of NB, the triangles centred at ``k = floor(v)`` and ``k + 1``, PB.
+    """``(membership, set index)`` of NB, the triangles at ``k = floor(v)`` and ``k + 1``, PB.
 
     ``v`` is on [-3, 3].  A centre outside -2..2 has no triangle: it is given the
     membership 0.0 (and the index :data:`_ABSENT`), as is a triangle that ends at ``v``.

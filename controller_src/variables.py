@@ -70,7 +70,8 @@ FUZZY_DESCRIPTION = (
 )
 
 PID_VARIABLES: tuple[VariableRow, ...] = _IO + _PID_PARAMETERS
-FUZZY_VARIABLES: tuple[VariableRow, ...] = _IO + _FUZZY_INCREMENTS + _PID_PARAMETERS + _FUZZY_PARAMETERS
+FUZZY_VARIABLES: tuple[VariableRow, ...] = (_IO + _FUZZY_INCREMENTS + _PID_PARAMETERS
+                                             + _FUZZY_PARAMETERS)
 
 PID_DEFAULTS: dict[str, float] = dict(PID_TUNED)
 FUZZY_DEFAULTS: dict[str, float] = dict(FUZZY_TUNED)

@@ -1,4 +1,4 @@
-"""The controller FMUs PID and FuzzyPID: outputs against the cores' definitions, limits, refusals."""
+"""The controller FMUs PID and FuzzyPID: outputs against the cores' definitions, limits."""
 
 from __future__ import annotations
 

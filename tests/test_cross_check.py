@@ -1,4 +1,4 @@
-"""FMI cross-check files: the layout passes fmpy's vendor-repository check, and fmpy reproduces them."""
+"""FMI cross-check files: the layout passes fmpy's vendor-repository check; fmpy reproduces them."""
 
 from __future__ import annotations
 

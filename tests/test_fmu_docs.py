@@ -1,4 +1,4 @@
-"""What each FMU carries for other tools: documentation/index.html from its table, requirements.txt."""
+"""What each FMU carries for other tools: documentation/index.html and requirements.txt."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The plant FMU: model description, accuracy against an independent solution, hosts, state, refusals."""
+"""The plant FMU: model description, accuracy against an independent solution, hosts, state."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ STATES = ["theta1", "omega1", "theta2", "omega2", "i_d"]
 
 
 def independent_eq10(p: dict[str, float]):
-    """Eq. (10) written out here, apart from plant_src: x' = A x + B u, C1 term C1*omega1/(J*i_m**2)."""
+    """Eq. (10) written out apart from the core: x' = A x + B u, C1 term C1*omega1/(J*i_m**2)."""
     j = p["J1"] / p["i_m"] ** 2 + p["J0"] + p["Jr"]  # eq. (1)
     jim2 = j * p["i_m"] ** 2
 

@@ -1,4 +1,4 @@
-"""SSP export: the archive validates against the SSP 1.0 schema and libcosim runs it like our Jacobi master."""
+"""SSP export: the archive validates against SSP 1.0 and libcosim runs it like our Jacobi master."""
 
 from __future__ import annotations
 

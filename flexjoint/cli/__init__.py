@@ -1,1 +1,1 @@
-"""The ``flexjoint`` command: one module per subcommand, each parsing its arguments, calling the library and printing."""
+"""The ``flexjoint`` command: a module per subcommand that parses, calls the library, prints."""

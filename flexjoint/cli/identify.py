@@ -1,8 +1,8 @@
 """``flexjoint experiment`` and ``flexjoint identify``: the identification test and its fit.
 
 ``experiment`` runs the paper's test (section 3) on the plant FMU and measures it as the rig
-does (:mod:`flexjoint.identification.rig_test`); ``identify`` estimates K, C1, C2, f1, f2 from such a
-record (:mod:`flexjoint.identification.fit`), prints the report, writes the parameter file that
+does (:mod:`flexjoint.identification.rig_test`); ``identify`` estimates K, C1, C2, f1, f2 from such
+a record (:mod:`flexjoint.identification.fit`), prints the report, writes the parameter file that
 ``flexjoint build --params`` accepts, and with ``--plot`` the figures like Figs. 4-5.
 A fit that does not converge prints its figures, writes nothing and exits with status 1.
 """

@@ -86,6 +86,6 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 def run() -> NoReturn:
-    """The ``flexjoint`` command: :func:`main` on ``sys.argv``, ended by :func:`.process_exit.exit_now`."""
+    """The ``flexjoint`` command: :func:`main` on ``sys.argv``, then ``process_exit.exit_now``."""
     run_then_exit(main)
 

@@ -1,1 +1,1 @@
-"""The co-simulation master: fmpy's FMI host, the fixed-step stepping and orderings, step and noise events."""
+"""The co-simulation master: fmpy's FMI host, fixed-step stepping, orderings and events."""

@@ -4,10 +4,11 @@ Two methods, both reported: the recursive least squares of eqs. (13)-(14) on a r
 form of the model (:mod:`flexjoint.identification.rls`), starting from the paper's priors; then the
 output-error fit (:mod:`flexjoint.identification.output_error`) that simulates the plant core and
 minimises the tracking errors of both speeds, starting from the RLS estimates.  The fit's
-Jacobian gives the standard errors and the correlations (:mod:`flexjoint.identification.uncertainty`),
-with the residuals as stationary noise with their serial correlation.  Two more figures say
-what the estimates rest on: the standard errors without the first :data:`EARLY` seconds
-(a single constant-voltage test pins ``C1`` only through the first instants of the start)
+Jacobian gives the standard errors and the correlations (with the residuals as stationary
+noise with their serial correlation; :mod:`flexjoint.identification.uncertainty`).  Two
+more figures say what the estimates rest on: the standard errors without the first
+:data:`EARLY` seconds (a single constant-voltage test pins ``C1`` only through the first
+instants of the start)
 and the change of each estimate when a known parameter is off by :data:`KNOWN_ERROR`
 (``C1`` is 0.1 % of joint I's damping by the motor's back-EMF, so it moves by hundreds of
 percent per percent of ``Ke``).

@@ -194,5 +194,5 @@ def _check_excitation(source: str, arrays: dict[str, np.ndarray]) -> None:
             raise UserError(f"{source}: column {name}: the joint never moves: no excitation "
                             "of its parameters")
         if abs(speed[0]) > _AT_REST * peak:
-            raise UserError(f"{source}: line 2: column {name}: {float(speed[0])!r} rad/s; the record "
-                            "must start at rest (the model starts from rest)")
+            raise UserError(f"{source}: line 2: column {name}: {float(speed[0])!r} rad/s; "
+                            "the record must start at rest (the model starts from rest)")

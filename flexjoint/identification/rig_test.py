@@ -2,8 +2,8 @@
 
 The paper's test (section 3) holds 22 V on the motor for 10 s from rest and records the
 speeds of both joints every 5 ms through two encoders, smoothed with order 4.  Here the
-plant FMU plays the rig (through fmpy), and :mod:`flexjoint.identification.encoders` plays the encoders.
-Beyond the paper, the voltage may step through several levels (``levels``), which is what
+plant FMU plays the rig (through fmpy), and :mod:`flexjoint.identification.encoders` plays the
+encoders. Beyond the paper, the voltage may step through several levels (``levels``), which is what
 makes the viscous friction ``C1`` separable from the Coulomb friction ``f1``.
 
 The result is the identification record (the CSV ``time, e_a, omega1, omega2``).

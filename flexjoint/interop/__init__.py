@@ -1,1 +1,1 @@
-"""Using the FMUs elsewhere: SSP export for libcosim and other SSP tools, FMI cross-check files, the FMUs' documentation pages."""
+"""Using the FMUs elsewhere: SSP export, FMI cross-check files, the FMUs' documentation pages."""

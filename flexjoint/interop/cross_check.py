@@ -9,8 +9,8 @@ first, numbers unquoted, at most 1 MB.
 
 Each model gets a fixed input program (:data:`CASES`): piecewise-constant inputs that change
 only on communication points, written as the rules' example does, a repeated time row at each
-change.  The reference is computed here with :mod:`flexjoint.cosim.fmi_host` holding every input over
-each step; ``fmpy.simulate_fmu`` on ``_in.csv`` reproduces it (tests/test_cross_check.py).
+change.  The reference is computed here with :mod:`flexjoint.cosim.fmi_host` holding every input
+over each step; ``fmpy.simulate_fmu`` on ``_in.csv`` reproduces it (tests/test_cross_check.py).
 """
 
 from __future__ import annotations

@@ -158,7 +158,8 @@ def _resource_names(instances: Mapping[str, str | Path]) -> dict[Path, str]:
         path = Path(path).resolve()
         if path not in names:
             name = f"resources/{path.name}"
-            names[path] = name if name not in names.values() else f"resources/{instance}_{path.name}"
+            taken = name in names.values()
+            names[path] = f"resources/{instance}_{path.name}" if taken else name
     return names
 
 

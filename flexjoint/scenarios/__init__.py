@@ -1,1 +1,1 @@
-"""Scenario files and their runs: the schema and its checks, the runner, metrics, units and the output folder."""
+"""Scenario files and their runs: schema and checks, runner, metrics, units, the output folder."""

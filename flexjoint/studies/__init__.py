@@ -1,1 +1,1 @@
-"""Studies over many runs: controller tuning, parameter sweeps and their executors, the fuzzy rule surfaces."""
+"""Studies over many runs: tuning, parameter sweeps and their executors, the fuzzy rule surfaces."""

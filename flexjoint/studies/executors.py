@@ -8,8 +8,8 @@ the results are the same whatever the executor and the number of workers.
 FMUs once and reusing them for every sample it gets, one sample at a time.  A worker that
 dies has its sample handed to another (a new process takes its place); a sample that kills
 :data:`MAX_DEATHS_PER_SAMPLE` workers stops the sweep with its index, and
-:data:`MAX_START_UP_DEATHS` workers dying before they have read the plan stop it too.  On Ctrl-C the workers
-are stopped and the interrupt goes on to the caller.
+:data:`MAX_START_UP_DEATHS` workers dying before they have read the plan stop it too.  On Ctrl-C
+the workers are stopped and the interrupt goes on to the caller.
 
 ``run_on_dask`` submits one task per sample to a ``dask.distributed`` scheduler; the plan is
 sent to every worker once.  Dask re-runs the tasks of a worker that dies on the others.
@@ -31,7 +31,8 @@ from flexjoint.errors import UserError
 from flexjoint.process_exit import exit_now
 from flexjoint.studies.sweep import SampleResult, SweepPlan, evaluate_sample
 
-__all__ = ["MAX_DEATHS_PER_SAMPLE", "MAX_START_UP_DEATHS", "LocalPool", "run_in_process", "run_on_dask"]
+__all__ = ["MAX_DEATHS_PER_SAMPLE", "MAX_START_UP_DEATHS", "LocalPool", "run_in_process",
+           "run_on_dask"]
 
 MAX_DEATHS_PER_SAMPLE = 2
 """Workers a sample may kill before the sweep gives up on it."""

@@ -1,8 +1,8 @@
 """Controller tuning by global optimisation (scipy's differential evolution), the same for both.
 
 The cost of a candidate is summed over tuning cases (a setpoint step from rest, optionally a
-load step later), each simulated with :mod:`flexjoint.fmu.loop.closed_loop` (the gauss-seidel loop of
-the FMUs, without FMI):
+load step later), each simulated with :mod:`flexjoint.fmu.loop.closed_loop` (the gauss-seidel loop
+of the FMUs, without FMI):
 
 ``J = ITAE + settling_time_s + 0.5 * overshoot_pct``
 ``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
@@ -35,8 +35,8 @@ from flexjoint.cosim.events import first_step_at
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.scenarios.metrics import response_metrics
 
-__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms", "TuningCase", "TuningResult", "case_cost",
-           "robust_cost", "simulate_loop", "tune"]
+__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms",
+           "TuningCase", "TuningResult", "case_cost", "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""

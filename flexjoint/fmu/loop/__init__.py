@@ -1,4 +1,4 @@
-"""The closed loop as one FMU, ``FlexibleJointLoop``: the fuzzy PID core and the plant core together.
+"""The closed loop as one FMU, ``FlexibleJointLoop``: the fuzzy PID and the plant cores together.
 
 Nothing here computes physics: the slave steps :class:`flexjoint.fmu.loop.closed_loop.ClosedLoop`,
 which calls the cores of ``plant_src`` and ``controller_src``; ``flexjoint build`` bundles

@@ -3,8 +3,8 @@
 This is exactly the master's ``gauss-seidel`` run of the controller FMU and the plant FMU
 (the command computed from the outputs at ``t`` acts on ``[t, t + h)``), without FMI in
 between: the same core functions, the same arithmetic.  The tuner uses it to run thousands
-of candidate controllers quickly (``flexjoint.studies.tuning.simulate_loop``), and the loop FMU ``FlexibleJointLoop`` bundles it; a test
-holds it against the master's run of the FMUs.
+of candidate controllers quickly (``flexjoint.studies.tuning.simulate_loop``), and the loop FMU
+``FlexibleJointLoop`` bundles it; a test holds it against the master's run of the FMUs.
 
 It imports the cores relatively (``..plant``, ``..controller``), so the same file runs in
 the package ``flexjoint.fmu.loop`` and inside the loop FMU's bundle.

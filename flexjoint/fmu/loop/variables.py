@@ -1,4 +1,4 @@
-"""The variable table of the loop FMU ``FlexibleJointLoop``, made from the plant's and the controller's.
+"""The variable table of the loop FMU ``FlexibleJointLoop``, from the plant's and the controller's.
 
 The loop's inputs are the setpoint ``omega_ref`` (the controller's) and the disturbance
 ``tau_d2`` (the plant's); its outputs are the plant's state and what the controller computes
@@ -64,7 +64,8 @@ def loop_variables(plant: Sequence[VariableRow],
     def where(table: Sequence[VariableRow], causality: str) -> list[VariableRow]:
         return [row for row in table if row.causality == causality]
 
-    rows = [r for r in controller if r.name == "omega_ref"] + [r for r in plant if r.name == "tau_d2"]
+    rows = [r for r in controller if r.name == "omega_ref"]
+    rows += [r for r in plant if r.name == "tau_d2"]
     rows += where(plant, "output") + where(controller, "output") + where(plant, "parameter")
     rows += where(controller, "parameter") + [CONTROL_PERIOD_ROW]
     names = [r.name for r in rows]
