@@ -22,7 +22,7 @@ __all__ = ["build_parser", "main"]
 
 Command = Callable[[argparse.Namespace], int]
 
-SUBCOMMANDS = ("build", "run", "tune", "sweep", "identify", "interop",
+SUBCOMMANDS = ("build", "run", "test", "tune", "sweep", "identify", "interop",
                "step_response", "plot_rules")
 """The modules of :mod:`flexjoint.cli`, each adding its subcommands with ``add_parser``."""
 

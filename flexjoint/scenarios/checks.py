@@ -15,6 +15,8 @@ from fmpy import read_model_description
 
 from flexjoint.build import SPEC_FACTORIES, specs
 from flexjoint.cosim.names import instance_of, split_name, values_of
+from flexjoint.scenarios.baselines import check_baseline
+from flexjoint.scenarios.requirements import check_requirements
 from flexjoint.scenarios.schema import Run, Scenario, VarRef
 
 __all__ = ["FmuInfo", "buildable_models", "check_against_fmus", "fmu_path"]
@@ -111,6 +113,7 @@ def check_against_fmus(scenario: Scenario, fmu_dir: Path
         for run in scenario.runs:
             checker.check_run(run, runs[run.name])
         checker.check_record(runs)
+        checker.problems += check_requirements(scenario, runs) + check_baseline(scenario, runs)
     return runs, list(dict.fromkeys(checker.problems))
 
 

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-__all__ = ["BAND", "METRIC_NAMES", "disturbance_metrics", "noise_metrics", "response_metrics",
-           "settle_time", "step_metrics"]
+__all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "disturbance_metrics", "measured_metrics",
+           "metric_unit", "noise_metrics", "response_metrics", "settle_time", "step_metrics"]
 
 BAND = 0.02
 """Half-width of the settling band, a fraction of the setpoint (+-2 %)."""
@@ -26,6 +26,68 @@ BAND = 0.02
 METRIC_NAMES = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
                 "iae", "recovery_time_s", "max_deviation_pct", "rms_deviation_pct")
 """Every metric a run may report, in table order."""
+
+METRIC_UNITS = {"overshoot_pct": "%", "rise_time_s": "s", "settling_time_s": "s",
+                "steady_state_error_pct": "%", "iae": None, "recovery_time_s": "s",
+                "max_deviation_pct": "%", "rms_deviation_pct": "%"}
+"""The unit of each metric; ``iae``'s is the output's unit times s (see :func:`metric_unit`)."""
+
+STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
+                "iae")
+"""The metrics of every run that has a setpoint and a metrics output."""
+
+
+def metric_unit(name: str, output_unit: str | None) -> str | None:
+    """The unit of metric ``name`` for a metrics output in ``output_unit``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`METRIC_NAMES`.
+    output_unit : str or None
+        The unit of the measured output (``rad/s``), None when unknown.
+
+    Returns
+    -------
+    str or None
+        ``%`` or ``s``; for ``iae`` the output's unit times s (``rad`` for ``rad/s``, ``A.s``
+        for ``A``), None when the output's unit is unknown.
+
+    Examples
+    --------
+    >>> metric_unit("iae", "rad/s"), metric_unit("settling_time_s", None)
+    ('rad', 's')
+    """
+    if name != "iae":
+        return METRIC_UNITS[name]
+    if output_unit is None:
+        return None
+    return output_unit[:-2] if output_unit.endswith("/s") else f"{output_unit}.s"
+
+
+def measured_metrics(has_output: bool, disturbance: float | None, noise: float | None
+                     ) -> tuple[str, ...]:
+    """The metrics :func:`response_metrics` reports for a run, in table order.
+
+    Parameters
+    ----------
+    has_output : bool
+        Whether the scenario has a setpoint and a metrics output (without: none).
+    disturbance, noise : float or None
+        The run's first event and the start of its noise, as for :func:`response_metrics`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    if not has_output:
+        return ()
+    names = list(STEP_METRICS)
+    if disturbance is not None:
+        names += ["recovery_time_s", "max_deviation_pct"]
+    if noise is not None:
+        names.append("rms_deviation_pct")
+    return tuple(names)
 
 
 def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, float | None]:

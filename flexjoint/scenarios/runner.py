@@ -15,7 +15,7 @@ single run, measured with :func:`run_metrics`.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +26,7 @@ from flexjoint.cosim.master import Experiment, Master, SimulationError
 from flexjoint.cosim.names import instance_of, split_name, values_of
 from flexjoint.errors import UserError
 from flexjoint.scenarios.checks import FmuInfo, buildable_models, check_against_fmus
-from flexjoint.scenarios.metrics import response_metrics
+from flexjoint.scenarios.metrics import METRIC_NAMES, metric_unit, response_metrics
 from flexjoint.scenarios.schema import Run, Scenario, load_scenario
 
 __all__ = ["CONTROLLER_INSTANCE", "RunResult", "experiment_for", "metrics_document",
@@ -38,12 +38,14 @@ CONTROLLER_INSTANCE = "controller"
 
 @dataclass(frozen=True)
 class RunResult:
-    """One finished run: its spec, the recorded rows (time first) and its metrics."""
+    """One finished run: its spec, the recorded rows (time first), its metrics and the units
+    of its columns (``instance.variable`` -> unit, as the FMUs declare them)."""
 
     run: Run
     controller: str | None
     rows: np.ndarray
     metrics: dict[str, float | None]
+    units: dict[str, str] = field(default_factory=dict)
 
 
 def prepare(paths: Iterable[str | Path], fmu_dir: Path
@@ -154,7 +156,7 @@ def run_scenario(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
             raise UserError(f"{scenario.source}: runs.{run.name}: {exc}") from None
         controller = infos[run.name].get(CONTROLLER_INSTANCE)
         result = RunResult(run, controller.model_name if controller else None, rows,
-                           run_metrics(scenario, run, rows))
+                           run_metrics(scenario, run, rows), _units(rows, infos[run.name]))
         results.append(result)
         if on_run is not None:
             on_run(result)
@@ -185,7 +187,7 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray) -> dict[str, flo
 
 
 def metrics_document(scenario: Scenario, results: Iterable[RunResult]) -> dict[str, Any]:
-    """``metrics.json`` of DESIGN.md: ``{"scenario": NAME, "runs": {RUN: {...}}}``.
+    """``metrics.json``: ``{"scenario": NAME, "runs": {RUN: {...}}}``.
 
     Parameters
     ----------
@@ -197,19 +199,45 @@ def metrics_document(scenario: Scenario, results: Iterable[RunResult]) -> dict[s
     Returns
     -------
     dict
-        JSON-ready; a missing time is None (``null``).
+        JSON-ready; a missing time is None (``null``).  Beside ``scenario`` and ``runs``:
+        ``units``, the unit of each metric reported (when any is), and in a run's object
+        ``paper``, the paper's figures for that run (when the scenario gives them).
     """
-    return {"scenario": scenario.name,
-            "runs": {r.run.name: {"controller": r.controller, **r.metrics} for r in results}}
+    results = list(results)
+    document: dict[str, Any] = {"scenario": scenario.name}
+    reported = [m for m in METRIC_NAMES if any(m in r.metrics for r in results)]
+    if reported:
+        output_unit = next((r.units[scenario.metrics_output] for r in results
+                            if scenario.metrics_output in r.units), None)
+        document["units"] = {m: metric_unit(m, output_unit) for m in reported}
+    runs = {}
+    for result in results:
+        runs[result.run.name] = {"controller": result.controller, **result.metrics}
+        if result.run.paper:
+            runs[result.run.name]["paper"] = dict(result.run.paper)
+    document["runs"] = runs
+    return document
 
 
 def _record(scenario: Scenario, infos: Mapping[str, FmuInfo]) -> list[str] | None:
     if scenario.record is None:
         return None
     names = [name for name in scenario.record if _exists(name, infos)]
-    if scenario.metrics_output and scenario.metrics_output not in names:
-        names.append(scenario.metrics_output)
+    judged = [scenario.metrics_output] if scenario.metrics_output else []
+    judged += [name for name in scenario.judged_signals() if _exists(name, infos)]
+    names += [name for name in dict.fromkeys(judged) if name not in names]
     return names
+
+
+def _units(rows: np.ndarray, infos: Mapping[str, FmuInfo]) -> dict[str, str]:
+    """The declared unit of each recorded column that has one."""
+    units = {}
+    for name in rows.dtype.names[1:]:
+        instance, _, variable = name.partition(".")
+        found = infos[instance].variables.get(variable) if instance in infos else None
+        if found is not None and found[2]:
+            units[name] = found[2]
+    return units
 
 
 def _exists(name: str, infos: Mapping[str, FmuInfo]) -> bool:

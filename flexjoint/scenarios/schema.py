@@ -18,7 +18,9 @@ from flexjoint.cosim.events import NoiseEvent, StepEvent, whole_steps
 from flexjoint.cosim.names import ORDERINGS, instance_of, split_name
 from flexjoint.errors import MAX_STEPS, UserError
 from flexjoint.params import read_toml
+from flexjoint.scenarios.baselines import BaselineSpec, read_baseline
 from flexjoint.scenarios.metrics import METRIC_NAMES
+from flexjoint.scenarios.requirements import Requirement, read_requirements
 from flexjoint.scenarios.toml_reader import REQUIRED, TableReader, join_key
 
 __all__ = ["NONE", "Run", "Scenario", "Setpoint", "VarRef", "load_scenario", "parse_scenario"]
@@ -27,7 +29,8 @@ NONE = "none"
 """In a run's ``fmus`` table: this run has no such instance."""
 
 _TOP = ("name", "description", "start_time", "stop_time", "step_size", "ordering", "fmus",
-        "connections", "parameters", "inputs", "setpoint", "metrics", "events", "record", "runs")
+        "connections", "parameters", "inputs", "setpoint", "metrics", "events", "record", "runs",
+        "requirements", "baseline")
 _RUN = ("label", "fmus", "parameters", "inputs", "steady_state_input", "paper")
 _FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 _EVENT = {"step": ("type", "input", "time", "value", "unit"),
@@ -126,6 +129,16 @@ class Scenario:
     runs: tuple[Run, ...]
     refs: tuple[VarRef, ...]
     fmu_keys: dict[tuple[str | None, str], str]
+    requirements: tuple[Requirement, ...] = ()
+    """What must hold after every run (``[[requirements]]``)."""
+    baseline: BaselineSpec | None = None
+    """What a baseline comparison compares (``[baseline]``, by default the metrics output)."""
+
+    def judged_signals(self) -> tuple[str, ...]:
+        """The signals the requirements and the baseline judge (they are always recorded)."""
+        names = [r.signal for r in self.requirements if r.signal is not None]
+        names += self.baseline.signals if self.baseline is not None else []
+        return tuple(dict.fromkeys(names))
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -203,13 +216,17 @@ class _Reader(TableReader):
         self.known_keys(metrics, ("output",), "metrics")
         output = self.variable(metrics, "output", "metrics", None, "output")
         self.check_metrics(output, shared["setpoint"], runs)
+        requirements = read_requirements(self, data.get("requirements"), runs, output, start,
+                                         stop)
+        baseline = read_baseline(self, data.get("baseline"), output)
         return Scenario(
             name=self.file_name(self.string(data, "name", "", source.stem), "name"),
             source=source, description=self.string(data, "description", "", ""),
             start_time=start, stop_time=stop, step_size=step,
             ordering=self.string(data, "ordering", "", "gauss-seidel", ORDERINGS),
             setpoint=shared["setpoint"], metrics_output=output, record=self.record(data),
-            runs=tuple(runs), refs=tuple(self.refs), fmu_keys=self.fmu_keys)
+            runs=tuple(runs), refs=tuple(self.refs), fmu_keys=self.fmu_keys,
+            requirements=requirements, baseline=baseline)
 
     def file_name(self, name: str | None, key: str) -> str | None:
         """A name that becomes a file or folder name: letters, digits, ``_ - .``, no path."""
