@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -289,6 +290,12 @@ def _output_folder_is_a_file(tmp: Path, fmus: Path) -> list[str]:
             str(fmus)]
 
 
+def _report_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
+    (tmp / "out.toml").mkdir()
+    return ["test", str(_small_scenario(tmp)), "-o", str(tmp / "results"), "--junit",
+            str(tmp / "out.toml"), "--fmu-dir", str(fmus)]
+
+
 def _output_file_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
     (tmp / "out.toml").mkdir()
     return ["experiment", "--duration", "0.5", "-o", str(tmp / "out.toml"), "--fmu-dir",
@@ -314,6 +321,11 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
     "cli-run-no-scenario": (lambda tmp, fmus: ["run", "-o", str(tmp / "out.toml")], 2,
                             (("flexjoint run: error: name at least one scenario file, or give "
                               "--all"),)),
+    "cli-test-no-scenario": (lambda tmp, fmus: ["test", "-o", str(tmp / "out.toml")], 2,
+                             (("flexjoint test: error: name at least one scenario file, or "
+                               "give --all"),)),
+    "cli-test-report-is-a-folder": (_report_is_a_folder, 2, (
+        "flexjoint test: error: --junit ", "out.toml: is a folder; name the file to write")),
     "cli-identify-smooth-0": (lambda tmp, fmus: [
         "identify", str(write_csv(tmp, good_columns())), "--smooth", "0",
         "-o", str(tmp / "out.toml")], 2, ("--smooth: 0 must be >= 1",)),
@@ -366,6 +378,207 @@ def test_bad_arguments(tmp_path, fmu_dir, capsys, case) -> None:
     fails(argv, capsys, *needles, status=status)
     assert snapshot(out) == before  # nothing written where the output would go
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging
+
+
+# --- requirements and baselines: `flexjoint test FILE [--baseline DIR]` -------------------
+
+CHECKED = """\
+name = "checked"
+stop_time = 0.3
+step_size = 0.005
+
+[fmus]
+controller = "PID"
+plant = "FlexibleJointPlant"
+
+[connections]
+plant.e_a = "controller.e_a"
+controller.omega2 = "plant.omega2"
+controller.omega1 = "plant.omega1"
+
+[setpoint]
+input = "controller.omega_ref"
+value = 2000.0
+unit = "deg/s"
+
+[metrics]
+output = "plant.omega2"
+
+[runs.pid]
+fmus.controller = "PID"
+
+[runs.open_loop]
+fmus.controller = "none"
+steady_state_input = "plant.e_a"
+
+[[requirements]]
+runs = ["pid"]
+metric = "settling_time_s"
+max = 0.3
+
+[baseline]
+signals = ["plant.omega2"]
+"""
+METRIC = 'metric = "settling_time_s"'
+REQUIREMENT = '[[requirements]]\nruns = ["pid"]\nmetric = "settling_time_s"\nmax = 0.3\n'
+
+
+def signal(name: str, *lines: str) -> tuple[tuple[str, str], ...]:
+    """The edit that makes the requirement judge the signal ``name`` (and adds ``lines``)."""
+    return ((METRIC, "\n".join((f'signal = "{name}"', *lines))),)
+
+
+# id -> (edits: (text replaced, its replacement), ...; what the message must hold)
+CHECK_CASES: dict[str, tuple[tuple[tuple[str, str], ...], tuple[str, ...]]] = {
+    "requirement-unknown-metric": (((METRIC, 'metric = "settling"'),), (
+        "requirements[1].metric: unknown metric 'settling' (known: overshoot_pct,",)),
+    "requirement-metric-not-measured": (((METRIC, 'metric = "recovery_time_s"'),), (
+        ("requirements[1].metric: 'recovery_time_s' is measured only in a run with an event "
+        "(a step or noise); run 'pid' has none"),)),
+    "requirement-metric-without-metrics": (((('[metrics]\noutput = "plant.omega2"\n', ""),)), (
+        "requirements[1].metric: metrics need a [setpoint] and a [metrics] output",)),
+    "requirement-unknown-signal": (signal("plant.e_x"), (
+        "requirements[1].signal: 'plant.e_x': FlexibleJointPlant has no variable 'e_x'",)),
+    "requirement-unknown-instance": (signal("motor.e_a"), (
+        "requirements[1].signal: no instance 'motor' in [fmus]",)),
+    "requirement-signal-not-recorded": (signal("plant.K"), (
+        ("requirements[1].signal: 'plant.K' is a Real parameter; a requirement judges a Real "
+        "input or output"),)),
+    "requirement-unknown-run": (((('runs = ["pid"]', 'runs = ["fuzzy"]'),)), (
+        "requirements[1].runs: no run 'fuzzy' (runs: pid, open_loop)",)),
+    "requirement-run-without-the-instance": (
+        (('runs = ["pid"]', 'runs = ["open_loop"]'), *signal("controller.e_a")), (
+            ("requirements[1].runs: run 'open_loop' has no instance 'controller' (for "
+            "controller.e_a)"),)),
+    "requirement-runs-not-a-list": (((('runs = ["pid"]', 'runs = "pid"'),)), (
+        "requirements[1].runs: 'pid' is not a non-empty array of run names",)),
+    "requirement-unknown-unit": (((("max = 0.3", 'max = 0.3\nunit = "fortnight"'),)), (
+        "requirements[1].unit: unknown unit 'fortnight'",)),
+    "requirement-unit-of-another-quantity": (((("max = 0.3", 'max = 0.3\nunit = "V"'),)), (
+        "requirements[1].unit: 'V' is not a unit of settling_time_s (it is in s)",)),
+    "requirement-signal-unit-of-another-quantity": (signal("plant.omega2", 'unit = "V"'), (
+        "requirements[1].unit: the unit given is in V, but 'plant.omega2' is in rad/s",)),
+    "requirement-no-bound": (((("max = 0.3\n", ""),)), (
+        "requirements[1]: give min and/or max",)),
+    "requirement-min-above-max": (((("max = 0.3", "min = 0.5\nmax = 0.3"),)), (
+        "requirements[1].min: 0.5 is above max (0.3)",)),
+    "requirement-bound-not-a-number": (((("max = 0.3", 'max = "fast"'),)), (
+        "requirements[1].max: 'fast' is not a number",)),
+    "requirement-metric-and-signal": (((METRIC, f'{METRIC}\nsignal = "plant.e_a"'),), (
+        "requirements[1]: give a metric or a signal, not both",)),
+    "requirement-neither-metric-nor-signal": (((f"{METRIC}\n", ""),), (
+        "requirements[1]: give a metric (of metrics.json) or a signal (instance.variable)",)),
+    "requirement-unknown-key": (((("max = 0.3", "maximum = 0.3\nmax = 0.3"),)), (
+        "requirements[1].maximum: unknown key (known: name, runs, metric, signal,",)),
+    "requirement-window-on-a-metric": (((("max = 0.3", "max = 0.3\nfrom = 0.01"),)), (
+        "requirements[1].from: a window applies to a signal; a metric has its own time span",)),
+    "requirement-window-outside-run": (signal("plant.e_a", "to = 1.0"), (
+        "requirements[1].to: 1.0 s is outside the run [0.0, 0.3] s",)),
+    "requirement-window-empty": (signal("plant.e_a", "from = 0.04", "to = 0.02"), (
+        "requirements[1].to: 0.02 s must be after from (0.04 s)",)),
+    "requirement-same-name-twice": (((REQUIREMENT, REQUIREMENT * 2),), (
+        ("requirements[2].name: 'settling_time_s<=0.3' is the name of requirements[1] too (run "
+        "pid); give one of them another name"),)),
+    "requirements-not-an-array": (
+        ((REQUIREMENT, ""), ("step_size = 0.005", 'step_size = 0.005\nrequirements = "fast"')),
+        ("requirements: must be an array of tables ([[requirements]])",)),
+    "baseline-unknown-key": ((('signals = ["plant.omega2"]',
+                               'signals = ["plant.omega2"]\ntolerance = 0.1'),), (
+        "baseline.tolerance: unknown key (known: signals, abs_tol, rel_tol, lead_tol, lag_tol)",
+    )),
+    "baseline-negative-tolerance": ((('signals = ["plant.omega2"]',
+                                      'signals = ["plant.omega2"]\nlag_tol = -0.01'),), (
+        "baseline.lag_tol: -0.01 must be >= 0",)),
+    "baseline-unknown-signal": (((('"plant.omega2"]', '"plant.e_x"]'),)), (
+        "baseline.signals[1]: 'plant.e_x': FlexibleJointPlant has no variable 'e_x'",)),
+    "baseline-signal-not-recorded": (((('"plant.omega2"]', '"plant.K"]'),)), (
+        ("baseline.signals[1]: 'plant.K' is a Real parameter; a baseline compares Real inputs "
+        "and outputs"),)),
+    "baseline-signals-not-a-list": (((('["plant.omega2"]', '"plant.omega2"'),)), (
+        ("baseline.signals: 'plant.omega2' is not a non-empty array of \"instance.variable\" "
+        "strings"),)),
+    "baseline-no-signals": (
+        (('[metrics]\noutput = "plant.omega2"\n', ""), (REQUIREMENT, ""),
+         ('signals = ["plant.omega2"]', "abs_tol = 0.1")),
+        ("baseline.signals: missing (there is no [metrics] output to compare by default)",)),
+}
+
+
+def edited(text: str, edits: tuple[tuple[str, str], ...]) -> str:
+    """``text`` with each edit made once (its old text must be there)."""
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    return text
+
+
+@pytest.mark.parametrize("case", list(CHECK_CASES))
+def test_bad_requirement_or_baseline(tmp_path, fmu_dir, capsys, case) -> None:
+    edits, needles = CHECK_CASES[case]
+    path = tmp_path / "checked.toml"
+    path.write_text(edited(CHECKED, edits))
+    out, report = tmp_path / "results", tmp_path / "report.xml"
+    err = fails(["test", str(path), "-o", str(out), "--fmu-dir", str(fmu_dir), "--junit",
+                 str(report)], capsys, f"flexjoint test: error: {path}: ", *needles)
+    assert err.count("\n") == 1 and err.count(f"{path}: ") == 1
+    assert not out.exists() and not report.exists()
+
+
+@pytest.fixture(scope="module")
+def baselines(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    """Good baselines of :data:`CHECKED`, written by ``flexjoint test --save-baseline``."""
+    folder = tmp_path_factory.mktemp("checked")
+    (folder / "checked.toml").write_text(CHECKED)
+    assert main(["test", str(folder / "checked.toml"), "-o", str(folder / "out"),
+                 "--fmu-dir", str(fmu_dir), "--save-baseline", str(folder / "good")]) == 0
+    return folder / "good"
+
+
+def _csv_line(number: int, column: int, value: str) -> Callable[[list[str]], list[str]]:
+    def edit(lines: list[str]) -> list[str]:
+        cells = lines[number - 1].split(",")
+        cells[column] = value
+        lines[number - 1] = ",".join(cells)
+        return lines
+    return edit
+
+
+# id -> (change to the lines of the pid run's baseline (None: no file), message needles)
+BASELINE_FILE_CASES: dict[str, tuple[Callable | None, tuple[str, ...]]] = {
+    "baseline-file-missing": (None, ("checked/pid.csv: no such baseline file",)),
+    "baseline-file-empty": (lambda lines: [], ("checked/pid.csv: empty file",)),
+    "baseline-file-missing-column": (
+        lambda lines: [line.replace('"plant.omega2"', '"plant.omega_2"') for line in lines],
+        ("checked/pid.csv: line 1: no column plant.omega2 (columns: time,",)),
+    "baseline-file-not-a-number": (_csv_line(3, -2, "fast"), (
+        "checked/pid.csv: line 3: column plant.omega2: 'fast' is not a number",)),
+    "baseline-file-nan": (_csv_line(3, -2, "nan"), (
+        "checked/pid.csv: line 3: column plant.omega2: nan is not finite",)),
+    "baseline-file-time-not-increasing": (_csv_line(4, 0, "0.005"), (
+        ("checked/pid.csv: line 4: column time: 0.005 does not increase (previous line: "
+        "0.005)"),)),
+}
+
+
+@pytest.mark.parametrize("case", list(BASELINE_FILE_CASES))
+def test_bad_baseline_file(tmp_path, fmu_dir, capsys, baselines, case) -> None:
+    change, needles = BASELINE_FILE_CASES[case]
+    folder = tmp_path / "baselines"
+    shutil.copytree(baselines, folder)
+    csv = folder / "checked" / "pid.csv"
+    assert csv.read_text().splitlines()[0].split(",")[-2] == '"plant.omega2"'
+    if change is None:
+        csv.unlink()
+    else:
+        lines = csv.read_text().splitlines()
+        csv.write_text("".join(f"{line}\n" for line in change(lines)))
+    path = tmp_path / "checked.toml"
+    path.write_text(CHECKED)
+    out = tmp_path / "results"
+    err = fails(["test", str(path), "-o", str(out), "--fmu-dir", str(fmu_dir), "--baseline",
+                 str(folder)], capsys, f"flexjoint test: error: {csv}: ", *needles)
+    assert err.count("\n") == 1
+    assert not out.exists()
 
 
 # --- FMU calls (fmpy, in this process) -----------------------------------------------------
@@ -587,7 +800,8 @@ def test_bad_fmu_call(extracted, case) -> None:
 
 # --- the table in docs/bad-inputs.md and this file ------------------------------------------
 
-ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, CLI_CASES, FMU_CASES)
+ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, CLI_CASES, CHECK_CASES,
+             BASELINE_FILE_CASES, FMU_CASES)
 
 
 def table_ids() -> list[str]:

@@ -348,8 +348,8 @@ def read_reference(path: str | Path, signals: Sequence[str]) -> Reference:
     steps = np.flatnonzero(np.diff(time) <= 0)
     if len(steps):
         k = int(steps[0])
-        raise UserError(f"{path}: line {k + 3}: column time: {time[k + 1]!r} does not "
-                        f"increase (previous line: {time[k]!r})")
+        raise UserError(f"{path}: line {k + 3}: column time: {float(time[k + 1])!r} does not "
+                        f"increase (previous line: {float(time[k])!r})")
     return Reference(path, time, values)
 
 
