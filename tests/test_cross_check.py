@@ -11,6 +11,7 @@ from fmpy.cross_check import validate_result
 from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
 from fmpy.util import read_csv, read_ref_opt_file
 
+from flexjoint.atomic import MARKER
 from flexjoint.build import SPEC_FACTORIES
 from flexjoint.cli.main import main
 from flexjoint.interop.cross_check import CASES, model_folder, write_cross_check
@@ -36,7 +37,8 @@ def test_the_folder_passes_fmpys_vendor_repository_check(cross_check_root, model
     assert folder.relative_to(cross_check_root).parts == (
         "fmus", "2.0", "cs", "linux64", "flexjoint", "0.1.0", model)
     assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [f"{model}.fmu", f"{model}_in.csv", f"{model}_ref.csv", f"{model}_ref.opt", "README.md"])
+        [f"{model}.fmu", f"{model}_in.csv", f"{model}_ref.csv", f"{model}_ref.opt", "README.md",
+         MARKER])
     assert validate_test_fmu(str(folder)) == []
     md = fmpy.read_model_description(str(folder / f"{model}.fmu"))
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]

@@ -170,16 +170,6 @@ def test_a_rerun_replaces_the_files(tmp_path, fmu_dir) -> None:
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
-def test_a_rerun_leaves_no_file_of_the_earlier_run(tmp_path, fmu_dir) -> None:
-    path = write(tmp_path, SMALL)
-    assert run_cli(path, "-o", tmp_path, "--fmu-dir", fmu_dir) == 0
-    stale = tmp_path / "small" / "removed_run.csv"
-    stale.write_text("time\n0\n")
-    assert run_cli(path, "-o", tmp_path, "--fmu-dir", fmu_dir) == 0
-    assert not stale.exists()
-    assert (tmp_path / "small" / "run.csv").exists()
-
-
 def test_no_scenario_named_is_a_user_error(capsys) -> None:
     assert run_cli() == 2
     assert "--all" in capsys.readouterr().err

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from flexjoint.build import FMU_DIR, SPEC_FACTORIES
+from flexjoint.cli.options import add_overwrite
 
 __all__ = ["add_parser"]
 
@@ -26,6 +27,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                        help=f"build only these FMUs (of {', '.join(SPEC_FACTORIES)})")
     build.add_argument("--cross-check", type=Path, default=None, metavar="DIR",
                        help="also write the FMI cross-check files of each FMU under DIR")
+    add_overwrite(build)
     build.set_defaults(func=_cmd_build)
     return build
 
@@ -35,6 +37,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from flexjoint.progress import Progress
 
     models = args.only or list(SPEC_FACTORIES)
+    if args.cross_check is not None:
+        from flexjoint.atomic import check_output_folder
+        from flexjoint.interop.cross_check import model_folder
+
+        for model in models:
+            check_output_folder(model_folder(args.cross_check, model), args.overwrite)
     with Progress(len(models), "build") as progress:
         paths = build_fmus(args.output_dir, args.params, models,
                            on_built=lambda path: progress.advance(str(path)))
@@ -43,6 +51,6 @@ def _cmd_build(args: argparse.Namespace) -> int:
     if args.cross_check is not None:
         from flexjoint.interop.cross_check import write_cross_check
 
-        write_cross_check(args.cross_check, dict(zip(models, paths)))
+        write_cross_check(args.cross_check, dict(zip(models, paths)), overwrite=args.overwrite)
         print(f"written: {args.cross_check}/")
     return 0

@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.atomic import check_output_folder
+from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.errors import UserError
 from flexjoint.identification.encoders import COUNTS_PER_REV
 from flexjoint.identification.model import load_known_parameters
@@ -80,8 +81,7 @@ def _add_experiment(subparsers: Any) -> None:
                           "in quadrature)")
     exp.add_argument("--params", type=Path, metavar="FILE.toml",
                      help=f"plant parameters of the simulated rig ([{PLANT}] table)")
-    exp.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                     help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(exp)
     exp.set_defaults(func=run_experiment)
 
 
@@ -102,6 +102,7 @@ def _add_identify(subparsers: Any) -> None:
                           "model too (default 4; 1: none)")
     ide.add_argument("--plot", type=Path, default=None, metavar="DIR",
                      help="write fig4_joint1.png and fig5_joint2.png (like Figs. 4-5) here")
+    add_overwrite(ide)
     ide.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
                      help=f"known plant parameters ([{PLANT}]; the defaults for the others; "
                           "values of K, C1, C2, f1, f2 there are ignored)")
@@ -144,6 +145,8 @@ def run_identify(args: argparse.Namespace) -> int:
         raise UserError(f"--max-evaluations: {args.max_evaluations} must be >= 1")
     known = load_known_parameters(args.params)
     record = read_record(args.data)
+    if args.plot is not None:
+        check_output_folder(args.plot, args.overwrite)
     started = time.perf_counter()
     with Progress(EXPECTED_SIMULATIONS, "identify") as progress:
         counter = SimulationCounter(progress)
@@ -159,7 +162,7 @@ def run_identify(args: argparse.Namespace) -> int:
     write_parameter_file(output, ident, report)
     print(f"written: {output}")
     if args.plot is not None:
-        for path in plot_fit(args.plot, ident):
+        for path in plot_fit(args.plot, ident, args.overwrite):
             print(f"written: {path}")
     return 0
 

@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.cli.options import add_fmu_dir
 
 __all__ = ["add_parser"]
 
@@ -34,8 +34,7 @@ def add_parser(subparsers: Any) -> None:
                      help="the run to export (needed when the scenario has several)")
     ssp.add_argument("-o", "--output", type=Path, default=None, metavar="FILE.ssp",
                      help="the archive (default: <scenario name>_<run>.ssp)")
-    ssp.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                     help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(ssp)
     ssp.set_defaults(func=_cmd_export_ssp)
 
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.cosim.names import ORDERINGS
 from flexjoint.errors import UserError
 
@@ -46,8 +46,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                           "(default: results)")
     run.add_argument("--ordering", choices=ORDERINGS, default=None,
                      help="override the scenarios' ordering")
-    run.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                     help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(run)
+    add_overwrite(run)
     run.set_defaults(func=_cmd_run)
     return run
 
@@ -57,7 +57,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     paths = scenario_files(args.scenarios, args.all)
     for result in run_scenarios(paths, output_dir=args.output_dir, ordering=args.ordering,
-                                fmu_dir=args.fmu_dir):
+                                fmu_dir=args.fmu_dir, overwrite=args.overwrite):
         print(format_table(result.scenario, result.runs))
         print(f"written: {result.folder}/\n")
     return 0

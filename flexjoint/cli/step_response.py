@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.cli.options import add_fmu_dir
 
 __all__ = ["add_parser"]
 
@@ -23,8 +22,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     step.add_argument("--step-size", type=float, default=0.005, help="s (default 0.005)")
     step.add_argument("--print-interval", type=float, default=0.5,
                       help="time between printed rows, s (default 0.5)")
-    step.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                      help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(step)
     step.set_defaults(func=_cmd_step_response)
     return step
 

@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.cli.ranges import parse_spec, parse_vary
 from flexjoint.cosim.names import ORDERINGS
 from flexjoint.studies.sweep import METHODS
@@ -55,8 +55,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                        help="run on this Dask distributed scheduler instead")
     parser.add_argument("--ordering", choices=ORDERINGS, default=None,
                         help="override the scenario's ordering")
-    parser.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                        help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(parser)
+    add_overwrite(parser)
     parser.set_defaults(func=_cmd_sweep)
     return parser
 
@@ -74,6 +74,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             method=args.method, specs=specs, output_dir=args.output_dir,
             workers=args.workers, in_process=args.in_process, scheduler=args.scheduler,
             ordering=args.ordering, fmu_dir=args.fmu_dir, scatter_metric=args.scatter_metric,
+            overwrite=args.overwrite,
             on_sample=lambda sample: progress.advance(f"sample {sample.index}"))
     print(format_summary(result.summary))
     print(f"written: {result.folder}/")

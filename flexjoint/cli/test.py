@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from flexjoint.build import FMU_DIR
+from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.cosim.names import ORDERINGS
 from flexjoint.errors import UserError
 
@@ -46,8 +46,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                            "(default: results)")
     test.add_argument("--ordering", choices=ORDERINGS, default=None,
                       help="override the scenarios' ordering")
-    test.add_argument("--fmu-dir", type=Path, default=FMU_DIR,
-                      help="where the FMUs are (built when missing or outdated; default fmus)")
+    add_fmu_dir(test)
+    add_overwrite(test)
     test.add_argument("--junit", type=Path, default=None, metavar="FILE.xml",
                       help="write the verdicts as JUnit XML")
     test.add_argument("--html", type=Path, default=None, metavar="FILE.html",
@@ -72,7 +72,7 @@ def _cmd_test(args: argparse.Namespace) -> int:
             raise UserError(f"{option} {path}: is a folder; name the file to write")
     assessments = assess_scenarios(
         paths, output_dir=args.output_dir, fmu_dir=args.fmu_dir, baseline_dir=args.baseline,
-        save_baseline_dir=args.save_baseline, ordering=args.ordering)
+        save_baseline_dir=args.save_baseline, ordering=args.ordering, overwrite=args.overwrite)
     for assessment in assessments:
         print(format_table(assessment.result.scenario, assessment.result.runs))
         print(f"written: {assessment.result.folder}/")
@@ -81,11 +81,11 @@ def _cmd_test(args: argparse.Namespace) -> int:
         print()
     print(format_verdicts(all_verdicts(assessments)))
     if args.save_baseline is not None:
-        print(f"baselines written: {args.save_baseline}/")
+        print(f"written: {args.save_baseline}/ (baselines)")
     if args.junit is not None:
         from flexjoint.scenarios.junit import write_junit
-        print(f"JUnit XML: {write_junit(args.junit, assessments)}")
+        print(f"written: {write_junit(args.junit, assessments)} (JUnit XML)")
     if args.html is not None:
         from flexjoint.scenarios.html_report import write_html_report
-        print(f"HTML report: {write_html_report(args.html, assessments)}")
+        print(f"written: {write_html_report(args.html, assessments)} (HTML report)")
     return 0 if all(a.passed for a in assessments) else 1

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexjoint.atomic import write_atomically, write_text_atomically
+from flexjoint.atomic import write_folder_atomically, write_text_atomically
 from flexjoint.fmu.plant.parameters import DEFAULTS
 from flexjoint.identification.fit import EARLY, KNOWN_ERROR, Identification
 from flexjoint.identification.model import PRIORS, UNKNOWN, UNKNOWN_UNITS
@@ -217,26 +217,34 @@ def write_parameter_file(path: Path, ident: Identification, report: str) -> Path
     return write_text_atomically(path, format_toml(parameter_tables(ident), header=header))
 
 
-def plot_fit(folder: Path, ident: Identification) -> list[Path]:
+def plot_fit(folder: Path, ident: Identification, overwrite: bool = False) -> list[Path]:
     """Figs. 4 and 5: measured and model speed of each joint (a) and the error (b), as PNG.
 
     Parameters
     ----------
     folder : Path
-        Where to write ``fig4_joint1.png`` and ``fig5_joint2.png``.
+        The folder to write ``fig4_joint1.png`` and ``fig5_joint2.png`` into, as
+        :func:`flexjoint.atomic.write_folder_atomically` writes a folder.
     ident : Identification
         The result.
+    overwrite : bool
+        Write even when the folder holds files the tool did not write (beside them).
 
     Returns
     -------
     list of Path
     """
+    folder = Path(folder)
+    names = write_folder_atomically(folder, lambda staging: _draw_fit(staging, ident),
+                                    overwrite=overwrite)
+    return [folder / name for name in names]
+
+
+def _draw_fit(folder: Path, ident: Identification) -> list[str]:
     from matplotlib.figure import Figure
 
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     rec, model = ident.record, ident.fit.model_speeds
-    paths = []
+    names = []
     for j, (name, label) in enumerate((("fig4_joint1", "joint I"), ("fig5_joint2", "joint II"))):
         fig = Figure(figsize=(8, 6), layout="constrained")
         top, bottom = fig.subplots(2, 1, sharex=True)
@@ -249,7 +257,6 @@ def plot_fit(folder: Path, ident: Identification) -> list[Path]:
         bottom.set_ylabel("model - measured [rad/s]")
         bottom.set_xlabel("time [s]")
         bottom.set_title("(b) tracking error")
-        paths.append(folder / f"{name}.png")
-        write_atomically(paths[-1], lambda partial, fig=fig: fig.savefig(
-            partial, format="png", dpi=110))
-    return paths
+        names.append(f"{name}.png")
+        fig.savefig(folder / names[-1], format="png", dpi=110)
+    return names

@@ -16,7 +16,6 @@ over each step; ``fmpy.simulate_fmu`` on ``_in.csv`` reproduces it (tests/test_c
 from __future__ import annotations
 
 import math
-import os
 import shutil
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexjoint.atomic import check_output_folder, write_folder_atomically
 from flexjoint.cosim.fmi_host import ExtractedFmu
 
 __all__ = ["CASES", "TOOL", "CrossCheckCase", "input_rows", "model_folder", "reference_result",
@@ -136,8 +136,8 @@ def input_rows(case: CrossCheckCase) -> list[tuple[float, ...]]:
     return rows
 
 
-def write_cross_check(root: Path, fmus: Mapping[str, Path], version: str | None = None
-                      ) -> list[Path]:
+def write_cross_check(root: Path, fmus: Mapping[str, Path], version: str | None = None,
+                      overwrite: bool = False) -> list[Path]:
     """Write the cross-check folder of each FMU under ``root``; return the folders.
 
     Parameters
@@ -148,30 +148,37 @@ def write_cross_check(root: Path, fmus: Mapping[str, Path], version: str | None 
         Model name -> built ``.fmu`` (each name must be one of :data:`CASES`).
     version : str, optional
         The tool version level (default: the installed flexjoint version).
+    overwrite : bool
+        Write into model folders that hold files the tool did not write (beside them).
 
-    Each folder appears whole: it is written beside its place and then renamed.
+    Returns
+    -------
+    list of Path
+
+    Raises
+    ------
+    UserError
+        A model folder holds files the tool did not write (checked for all before any is
+        written).
+
+    Each folder is written as :func:`flexjoint.atomic.write_folder_atomically` writes one.
     """
-    return [_write_model(model_folder(root, model, version), model, Path(path), CASES[model])
-            for model, path in fmus.items()]
+    folders = {model: model_folder(root, model, version) for model in fmus}
+    for folder in folders.values():
+        check_output_folder(folder, overwrite)
+    for model, path in fmus.items():
+        write_folder_atomically(folders[model], lambda staging, m=model, p=Path(path):
+                                _write_model(staging, m, p, CASES[m]), overwrite=overwrite)
+    return list(folders.values())
 
 
-def _write_model(folder: Path, model: str, fmu_path: Path, case: CrossCheckCase) -> Path:
-    staging = folder.with_name(f".{model}.partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    try:
-        shutil.copy2(fmu_path, staging / f"{model}.fmu")
-        reference = reference_result(fmu_path, case)
-        _write_csv(staging / f"{model}_ref.csv", reference.dtype.names, reference.tolist())
-        _write_csv(staging / f"{model}_in.csv", ("time", *case.inputs), input_rows(case))
-        (staging / f"{model}_ref.opt").write_text(_options(case))
-        (staging / "README.md").write_text(_readme(model, case))
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(staging, folder)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return folder
+def _write_model(folder: Path, model: str, fmu_path: Path, case: CrossCheckCase) -> None:
+    shutil.copy2(fmu_path, folder / f"{model}.fmu")
+    reference = reference_result(fmu_path, case)
+    _write_csv(folder / f"{model}_ref.csv", reference.dtype.names, reference.tolist())
+    _write_csv(folder / f"{model}_in.csv", ("time", *case.inputs), input_rows(case))
+    (folder / f"{model}_ref.opt").write_text(_options(case))
+    (folder / "README.md").write_text(_readme(model, case))
 
 
 def _write_csv(path: Path, names: Iterable[str], rows: Iterable[Sequence[float]]) -> None:

@@ -60,7 +60,7 @@ def all_verdicts(assessments: Sequence[Assessment]) -> list[Verdict]:
 def assess_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_DIR,
                      fmu_dir: str | Path = FMU_DIR, baseline_dir: str | Path | None = None,
                      save_baseline_dir: str | Path | None = None,
-                     ordering: str | None = None) -> list[Assessment]:
+                     ordering: str | None = None, overwrite: bool = False) -> list[Assessment]:
     """Run scenarios, write their outputs, and judge their requirements and baselines.
 
     Parameters
@@ -78,6 +78,9 @@ def assess_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESUL
         the comparison, so the same folder may be compared with and then replaced).
     ordering : str, optional
         Overrides the scenarios' ordering.
+    overwrite : bool
+        Write output and baseline folders even when they hold files the tool did not write
+        (beside them, never over them).
 
     Returns
     -------
@@ -90,14 +93,15 @@ def assess_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESUL
         A bad scenario, requirement or baseline table, or a baseline file that is missing or
         unreadable (all before anything runs); an FMU that refused a call.
     """
-    from flexjoint.cosim.master import Master
-    from flexjoint.progress import Progress
     from flexjoint.scenarios.baselines import compare_baselines, load_baselines, save_baselines
-    from flexjoint.scenarios.outputs import write_results
     from flexjoint.scenarios.requirements import evaluate_requirements
-    from flexjoint.scenarios.runner import prepare, run_scenario
+    from flexjoint.scenarios.runner import prepare
+    from flexjoint.scenarios.suite import check_output_folders, run_prepared
 
     prepared = prepare(paths, Path(fmu_dir))
+    check_output_folders(prepared, output_dir, overwrite)
+    if save_baseline_dir is not None:
+        check_output_folders(prepared, save_baseline_dir, overwrite)
     references = {}
     if baseline_dir is not None:
         from flexjoint.errors import UserError
@@ -111,25 +115,19 @@ def assess_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESUL
         if problems:
             raise UserError("; ".join(problems))
     assessments = []
-    total = sum(len(s.runs) for s, _ in prepared)
-    with Master() as master, Progress(total, "run") as progress:
-        for scenario, infos in prepared:
-            began = time.monotonic()
-            results = run_scenario(
-                scenario, infos, master, ordering,
-                on_run=lambda r, s=scenario: progress.advance(f"{s.name}/{r.run.name}"))
-            folder = Path(output_dir) / scenario.name
-            write_results(folder, scenario, results)
-            verdicts = evaluate_requirements(scenario, results)
-            notes = [] if scenario.requirements else [f"{scenario.name}: no requirements"]
-            if baseline_dir is not None:
-                if scenario.baseline is None:
-                    notes.append(f"{scenario.name}: no baseline signals (no [baseline] "
-                                 "signals and no [metrics] output)")
-                verdicts += compare_baselines(scenario, results, references[scenario.source])
-            saved = []
-            if save_baseline_dir is not None:
-                saved = save_baselines(save_baseline_dir, scenario, results)
-            assessments.append(Assessment(ScenarioResult(scenario, results, folder), verdicts,
-                                          time.monotonic() - began, saved, notes))
+    began = time.monotonic()
+    for result in run_prepared(prepared, output_dir, ordering, overwrite):
+        scenario, results = result.scenario, result.runs
+        verdicts = evaluate_requirements(scenario, results)
+        notes = [] if scenario.requirements else [f"{scenario.name}: no requirements"]
+        if baseline_dir is not None:
+            if scenario.baseline is None:
+                notes.append(f"{scenario.name}: no baseline signals (no [baseline] "
+                             "signals and no [metrics] output)")
+            verdicts += compare_baselines(scenario, results, references[scenario.source])
+        saved = []
+        if save_baseline_dir is not None:
+            saved = save_baselines(save_baseline_dir, scenario, results, overwrite)
+        assessments.append(Assessment(result, verdicts, time.monotonic() - began, saved, notes))
+        began = time.monotonic()
     return assessments

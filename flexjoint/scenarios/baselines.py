@@ -219,8 +219,8 @@ def baseline_file(directory: str | Path, scenario: Scenario, run: Run) -> Path:
     return Path(directory) / scenario.name / f"{run.name}.csv"
 
 
-def save_baselines(directory: str | Path, scenario: Scenario, results: Sequence[RunResult]
-                   ) -> list[Path]:
+def save_baselines(directory: str | Path, scenario: Scenario, results: Sequence[RunResult],
+                   overwrite: bool = False) -> list[Path]:
     """Write each run's recorded rows as its baseline, ``DIR/<scenario>/<run>.csv``.
 
     The scenario's folder is replaced as a whole (atomically): a baseline of a run that no
@@ -234,6 +234,8 @@ def save_baselines(directory: str | Path, scenario: Scenario, results: Sequence[
         The scenario that ran.
     results : sequence of RunResult
         Its runs.
+    overwrite : bool
+        Write even when the folder holds files the tool did not write (beside them).
 
     Returns
     -------
@@ -251,7 +253,8 @@ def save_baselines(directory: str | Path, scenario: Scenario, results: Sequence[
             names.append(f"{result.run.name}.csv")
         return names
 
-    return [folder / name for name in write_folder_atomically(folder, write)]
+    return [folder / name
+            for name in write_folder_atomically(folder, write, overwrite=overwrite)]
 
 
 def load_baselines(directory: str | Path, scenario: Scenario

@@ -39,7 +39,8 @@ EVENT_SPAN = 0.6
 """s after the first event shown in its panel (the paper's Fig. 9a recovers within it)."""
 
 
-def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[Path]:
+def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult],
+                  overwrite: bool = False) -> list[Path]:
     """Write the CSVs, ``metrics.json`` and the plots of a scenario into ``folder``.
 
     Parameters
@@ -50,6 +51,8 @@ def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]
         The scenario that ran.
     results : sequence of RunResult
         Its runs.
+    overwrite : bool
+        Write even when the folder holds files the tool did not write (beside them).
 
     Returns
     -------
@@ -58,7 +61,8 @@ def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]
     """
     folder = Path(folder)
     names = write_folder_atomically(folder, lambda staging: _write_all(staging, scenario,
-                                                                       results))
+                                                                       results),
+                                    overwrite=overwrite)
     return [folder / name for name in names]
 
 

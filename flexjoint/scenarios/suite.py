@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,12 +19,22 @@ import numpy as np
 
 from flexjoint.build import FMU_DIR
 from flexjoint.errors import UserError
+from flexjoint.scenarios.checks import FmuInfo
 from flexjoint.scenarios.metrics import METRIC_NAMES
 from flexjoint.scenarios.runner import RunResult
 from flexjoint.scenarios.schema import Scenario
 
-__all__ = ["RESULTS_DIR", "SavedResults", "ScenarioResult", "check_scenario", "format_table",
-           "read_results", "run_scenarios"]
+__all__ = [
+    "RESULTS_DIR",
+    "SavedResults",
+    "ScenarioResult",
+    "check_output_folders",
+    "check_scenario",
+    "format_table",
+    "read_results",
+    "run_prepared",
+    "run_scenarios",
+]
 
 RESULTS_DIR = Path("results")
 """Where ``flexjoint run`` writes by default: ``results/`` in the current directory."""
@@ -91,8 +101,8 @@ def check_scenario(path: str | Path, fmu_dir: str | Path = FMU_DIR) -> Scenario:
 
 
 def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_DIR,
-                  ordering: str | None = None, fmu_dir: str | Path = FMU_DIR
-                  ) -> list[ScenarioResult]:
+                  ordering: str | None = None, fmu_dir: str | Path = FMU_DIR,
+                  overwrite: bool = False) -> list[ScenarioResult]:
     """Check, run and write scenarios; the library function behind ``flexjoint run``.
 
     Parameters
@@ -105,6 +115,9 @@ def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_
         Overrides the scenarios' ordering.
     fmu_dir : Path
         Where the FMUs are built.
+    overwrite : bool
+        Write a scenario's folder even when it holds files the tool did not write (beside
+        them, never over them; see :func:`flexjoint.atomic.write_folder_atomically`).
 
     Returns
     -------
@@ -114,16 +127,55 @@ def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_
     Raises
     ------
     UserError
-        A bad scenario (before anything runs) or an FMU that refused a call (that
-        scenario's folder is not written).
+        A bad scenario (before anything runs), an output folder that holds files the tool
+        did not write, or an FMU that refused a call (that scenario's folder is not
+        written).
+    """
+    from flexjoint.scenarios.runner import prepare
+
+    prepared = prepare(paths, Path(fmu_dir))
+    check_output_folders(prepared, output_dir, overwrite)
+    return list(run_prepared(prepared, output_dir, ordering, overwrite))
+
+
+def check_output_folders(prepared: Sequence[tuple[Scenario, object]], output_dir: str | Path,
+                         overwrite: bool = False) -> None:
+    """Refuse, before anything runs, every scenario folder that holds files the tool did not
+    write (:func:`flexjoint.atomic.check_output_folder`), all in one message."""
+    from flexjoint.atomic import check_output_folder
+
+    problems = []
+    for scenario, _ in prepared:
+        try:
+            check_output_folder(Path(output_dir) / scenario.name, overwrite)
+        except UserError as exc:
+            problems.append(str(exc))
+    if problems:
+        raise UserError("; ".join(problems))
+
+
+def run_prepared(prepared: Sequence[tuple[Scenario, Mapping[str, Mapping[str, FmuInfo]]]],
+                 output_dir: str | Path = RESULTS_DIR, ordering: str | None = None,
+                 overwrite: bool = False) -> Iterator[ScenarioResult]:
+    """Run checked scenarios on one master, writing each one's folder; yield each in turn.
+
+    Parameters
+    ----------
+    prepared : sequence of (Scenario, dict)
+        What :func:`flexjoint.scenarios.runner.prepare` returned.
+    output_dir, ordering, overwrite
+        As in :func:`run_scenarios`.
+
+    Yields
+    ------
+    ScenarioResult
+        Each scenario once its folder is written.
     """
     from flexjoint.cosim.master import Master
     from flexjoint.progress import Progress
     from flexjoint.scenarios.outputs import write_results
-    from flexjoint.scenarios.runner import prepare, run_scenario
+    from flexjoint.scenarios.runner import run_scenario
 
-    prepared = prepare(paths, Path(fmu_dir))
-    done = []
     total = sum(len(s.runs) for s, _ in prepared)
     with Master() as master, Progress(total, "run") as progress:
         for scenario, infos in prepared:
@@ -131,9 +183,8 @@ def run_scenarios(paths: Sequence[str | Path], output_dir: str | Path = RESULTS_
                 scenario, infos, master, ordering,
                 on_run=lambda r, s=scenario: progress.advance(f"{s.name}/{r.run.name}"))
             folder = Path(output_dir) / scenario.name
-            write_results(folder, scenario, results)
-            done.append(ScenarioResult(scenario, results, folder))
-    return done
+            write_results(folder, scenario, results, overwrite=overwrite)
+            yield ScenarioResult(scenario, results, folder)
 
 
 def read_results(folder: str | Path) -> SavedResults:

@@ -26,15 +26,21 @@ _STAT_HEADINGS = ("median", "p5", "p95")
 
 
 def write_sweep(folder: Path, plan: SweepPlan, results: Sequence[SampleResult],
-                summary: dict[str, Any], scatter_metric: str) -> list[Path]:
-    """Write the sweep's files into ``folder`` (replacing it whole); return their paths."""
+                summary: dict[str, Any], scatter_metric: str, overwrite: bool = False
+                ) -> list[Path]:
+    """Write the sweep's files into ``folder``; return their paths.
+
+    The folder is written as :func:`flexjoint.atomic.write_folder_atomically` writes it: the
+    tool's own is replaced whole, one holding other files only with ``overwrite``.
+    """
     def write_all(staging: Path) -> list[str]:
         _write_samples(staging / "samples.csv", plan, results)
         (staging / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return ["samples.csv", "summary.json", *_plots(staging, plan, results, scatter_metric)]
 
     folder = Path(folder)
-    return [folder / name for name in write_folder_atomically(folder, write_all)]
+    return [folder / name
+            for name in write_folder_atomically(folder, write_all, overwrite=overwrite)]
 
 
 def _write_samples(path: Path, plan: SweepPlan, results: Sequence[SampleResult]) -> None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from flexjoint.atomic import check_output_folder
 from flexjoint.build import FMU_DIR
 from flexjoint.errors import UserError
 from flexjoint.studies.sweep import METHODS, SampleResult, Spec, SweepPlan, Variation
@@ -36,7 +37,7 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
               output_dir: str | Path | None = None, workers: int | None = None,
               in_process: bool = False, scheduler: str | None = None,
               ordering: str | None = None, fmu_dir: str | Path = FMU_DIR,
-              scatter_metric: str | None = None,
+              scatter_metric: str | None = None, overwrite: bool = False,
               on_sample: Callable[[SampleResult], object] | None = None) -> SweepResult:
     """Run every run of a scenario for sampled parameter values and write the sweep's folder.
 
@@ -68,6 +69,9 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
         Where the FMUs are (built when missing or outdated).
     scatter_metric : str, optional
         The metric of ``scatter.png`` (default: the first spec's, else settling time).
+    overwrite : bool
+        Write even when the folder holds files the tool did not write (beside them, never
+        over them).
     on_sample : callable, optional
         Called with each finished sample (for a progress display).
 
@@ -78,7 +82,8 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     Raises
     ------
     UserError
-        A bad scenario, range or setting, before anything runs.
+        A bad scenario, range or setting, or an output folder that holds files the tool did
+        not write, before anything runs.
 
     Examples
     --------
@@ -101,15 +106,16 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     if loaded.metrics_output is None or loaded.setpoint is None:
         raise UserError(f"{loaded.source}: metrics: a sweep needs [setpoint] and "
                         "[metrics] output to measure the runs")
+    folder = Path(output_dir) if output_dir is not None else (
+        Path("results") / f"sweep_{loaded.name}")
+    check_output_folder(folder, overwrite)
     names = [v.name for v in variations]
     nominals = [nominal_value(loaded, infos, name) for name in names]
     values = sample_table(variations, nominals, samples, seed, method)
     plan = make_plan(loaded, infos, names, values, ordering)
     results = _execute(plan, workers, in_process, scheduler, on_sample or (lambda _: None))
     summary = summarize(plan, results, specs, variations, nominals, seed, method)
-    folder = Path(output_dir) if output_dir is not None else (
-        Path("results") / f"sweep_{loaded.name}")
-    write_sweep(folder, plan, results, summary, scatter)
+    write_sweep(folder, plan, results, summary, scatter, overwrite)
     return SweepResult(summary, results, folder)
 
 
