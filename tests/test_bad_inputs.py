@@ -290,6 +290,17 @@ def _output_folder_is_a_file(tmp: Path, fmus: Path) -> list[str]:
             str(fmus)]
 
 
+def _output_folder_holds_a_users_file(tmp: Path, fmus: Path) -> list[str]:
+    (tmp / "out" / "bad").mkdir(parents=True)
+    (tmp / "out" / "bad" / "notes.md").write_text("the user's")
+    return ["run", str(_small_scenario(tmp)), "-o", str(tmp / "out"), "--fmu-dir", str(fmus)]
+
+
+def _sweep_into_a_users_folder(tmp: Path, fmus: Path) -> list[str]:
+    (tmp / "notes.md").write_text("the user's")
+    return [*_sweep("--vary", "plant.K=0.9:1.1")(tmp, fmus), "-o", str(tmp)]
+
+
 def _report_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
     (tmp / "out.toml").mkdir()
     return ["test", str(_small_scenario(tmp)), "-o", str(tmp / "results"), "--junit",
@@ -356,6 +367,14 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
         ("controller.Kp0=0.5:2: tuning varies plant parameters",)),
     "cli-output-folder-is-a-file": (_output_folder_is_a_file, 2,
                                     ("flexjoint run: error: ", "out.toml: File exists")),
+    "cli-output-folder-holds-a-users-file": (
+        _output_folder_holds_a_users_file, 2,
+        ("flexjoint run: error: ", "bad: the folder holds files flexjoint did not write "
+         "(notes.md); write to a new folder, or allow writing beside them (--overwrite)")),
+    "cli-sweep-into-a-users-folder": (
+        _sweep_into_a_users_folder, 2,
+        ("flexjoint sweep: error: ", ": the folder holds files flexjoint did not write (",
+         "notes.md", "--overwrite")),
     "cli-output-file-is-a-folder": (_output_file_is_a_folder, 2,
                                     ("flexjoint experiment: error: ",
                                      "out.toml: Is a directory")),
