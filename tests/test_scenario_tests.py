@@ -166,6 +166,7 @@ def test_null_metric_fails_a_max_and_meets_a_min(tmp_path, fmu_dir, capsys) -> N
     cases = list(next(iter(JUnitXml.fromfile(str(report)))))
     assert [c.is_passed for c in cases] == [False, True]
     assert cases[0].result[0].message == "measured never against <= 5 s"
+    assert "settling_time_s is null (never): it fails a max" in out
 
 
 def test_units_and_windows_of_requirements(tmp_path, fmu_dir, capsys) -> None:
@@ -399,3 +400,21 @@ def test_baseline_of_a_scenario_without_metrics_is_a_note(tmp_path, fmu_dir, cap
     assert "note: id_step_22V: no baseline signals" in out
     assert "0 checks: 0 passed, 0 failed" in out
     shutil.rmtree(base)
+
+
+def test_the_docs_requirements_example_is_valid(tmp_path) -> None:
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+    section = text[text.index("## Requirements and baselines"):]
+    start = section.index("```toml") + len("```toml")
+    example = section[start:section.index("```", start)]
+    fig8 = (ROOT / "scenarios" / "fig8_step.toml").read_text()
+    fig8 = fig8[:fig8.index("[[requirements]]")]  # the shipped file's own requirements off
+    scenario = load_scenario(write(tmp_path, fig8 + example, "fig8_step.toml"))
+    settles, voltage = scenario.requirements
+    assert (settles.name, settles.runs, settles.metric, settles.high) == (
+        "settles within 0.5 s", ("fuzzy_pid", "pid"), "settling_time_s", 0.5)
+    assert (voltage.name, voltage.runs, voltage.low, voltage.high, voltage.start,
+            voltage.stop) == ("-24<=plant.e_a<=24 V over [0, 10] s",
+                              ("fuzzy_pid", "pid", "open_loop"), -24.0, 24.0, 0.0, 10.0)
+    assert scenario.baseline == BaselineSpec(("plant.omega2", "plant.e_a"), 1e-6, 1e-3, 0.0,
+                                             0.0, ("baseline.signals[1]", "baseline.signals[2]"))
