@@ -244,7 +244,10 @@ def _events(results: Sequence[Any]) -> list[tuple[float, str]]:
     events: dict[tuple[float, str], None] = {}
     for result in results:
         for step in result.run.steps:
-            events[(step.time, f"step: {step.variable} = {step.value:g}")] = None
+            unit = result.units.get(step.variable)
+            what = "load step" if step.variable.endswith(".tau_d2") else "step"
+            events[(step.time, f"{what}: {step.variable} = {step.value:g}"
+                               + (f" {unit}" if unit else ""))] = None
         for noise in result.run.noises:
             events[(noise.start, f"noise on {noise.variable} from here")] = None
     return sorted(events)
