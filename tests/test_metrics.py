@@ -70,3 +70,28 @@ def test_an_event_at_the_start_leaves_no_step_metrics_and_no_error() -> None:
     assert result["overshoot_pct"] is None and result["settling_time_s"] is None
     assert result["recovery_time_s"] == 0.0
     assert result["iae"] == 0.0
+
+
+def test_open_loop_metrics_read_the_ring_of_a_known_damped_oscillation() -> None:
+    """A twist rate ringing at 1.5 Hz with zeta 0.015 on a rising speed: both read back."""
+    from flexjoint.scenarios.metrics import open_loop_metrics
+
+    t = np.arange(0.0, 10.0 + 1e-9, 0.005)
+    f, zeta = 1.5, 0.015
+    wn = 2 * np.pi * f / np.sqrt(1 - zeta**2)
+    ring = 5.0 * np.exp(-zeta * wn * t) * np.sin(2 * np.pi * f * t)
+    omega2 = 40.0 * (1 - np.exp(-t / 0.8))
+    found = open_loop_metrics(t, omega2 + ring, omega2)
+    assert found["ring_frequency_hz"] == pytest.approx(f, rel=1e-3)
+    assert found["damping_ratio"] == pytest.approx(zeta, rel=1e-2)
+    assert found["final_omega2_rad_s"] == pytest.approx(np.mean(omega2[t > 10 - 1 / f]),
+                                                        rel=1e-12)
+
+
+def test_open_loop_metrics_without_a_ring_give_the_last_speeds_and_no_frequency() -> None:
+    from flexjoint.scenarios.metrics import open_loop_metrics
+
+    t = np.linspace(0.0, 1.0, 201)
+    found = open_loop_metrics(t, 2.0 * t, 2.0 * t)
+    assert found == {"final_omega1_rad_s": 2.0, "final_omega2_rad_s": 2.0,
+                     "ring_frequency_hz": None, "damping_ratio": None}

@@ -203,3 +203,31 @@ def test_the_shipped_scenarios_check_against_the_fmus(fmu_dir) -> None:
     assert list(infos["pid"]) == ["controller", "plant"]  # the stepping order
     [step] = prepared["fig9a_step_disturbance"][0].runs[0].steps
     assert (step.variable, step.time, step.value) == ("plant.tau_d2", 2.0, -1e-3)
+
+
+def test_the_identification_test_shows_the_final_speeds_and_the_ring_of_joint_ii(
+        tmp_path, fmu_dir, capsys) -> None:
+    """The open-loop run's table: joint II rings at the frequency and damping of the plant's
+    oscillating eigenvalue pair (eq. 10 at the default parameters)."""
+    from flexjoint.fmu.plant.core import build_model
+
+    assert run_cli(ROOT / "scenarios" / "id_step_22V.toml", "-o", tmp_path,
+                   "--fmu-dir", fmu_dir) == 0
+    table = capsys.readouterr().out
+    assert "ring Hz" in table and "damping" in table
+    metrics = json.loads((tmp_path / "id_step_22V" / "metrics.json").read_text())
+    found = metrics["runs"]["open_loop"]
+    [pole] = [p for p in np.linalg.eigvals(build_model().a) if p.imag > 0]
+    assert found["ring_frequency_hz"] == pytest.approx(pole.imag / (2 * math.pi), rel=2e-3)
+    assert found["damping_ratio"] == pytest.approx(-pole.real / abs(pole), rel=0.02)
+    steady = brentq(lambda w: steady_state_voltage(None, w) - 22.0, 0.1, 1000.0)
+    for joint in ("omega1", "omega2"):  # both slide at the steady speed of 22 V
+        assert found[f"final_{joint}_rad_s"] == pytest.approx(steady, rel=0.01)
+
+
+def test_a_disturbance_that_never_leaves_the_band_reads_so(tmp_path, fmu_dir, capsys) -> None:
+    path = ROOT / "scenarios" / "fig9b_white_noise.toml"
+    text = path.read_text().replace("stop_time = 10.0", "stop_time = 3.0")
+    assert run_cli(write(tmp_path, text, "fig9b.toml"), "-o", tmp_path / "out",
+                   "--fmu-dir", fmu_dir) == 0
+    assert "never left +-2% (0.6)" in capsys.readouterr().out

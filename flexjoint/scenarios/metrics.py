@@ -17,19 +17,27 @@ import math
 
 import numpy as np
 
-__all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "disturbance_metrics", "measured_metrics",
-           "metric_unit", "noise_metrics", "response_metrics", "settle_time", "step_metrics"]
+__all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "OPEN_LOOP_METRICS", "disturbance_metrics",
+           "measured_metrics", "metric_unit", "noise_metrics", "open_loop_metrics",
+           "response_metrics", "settle_time", "step_metrics"]
 
 BAND = 0.02
 """Half-width of the settling band, a fraction of the setpoint (+-2 %)."""
 
+OPEN_LOOP_METRICS = ("final_omega1_rad_s", "final_omega2_rad_s", "ring_frequency_hz",
+                     "damping_ratio")
+"""What an open-loop run of the plant shows (no setpoint): :func:`open_loop_metrics`."""
+
 METRIC_NAMES = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
-                "iae", "recovery_time_s", "max_deviation_pct", "rms_deviation_pct")
+                "iae", "recovery_time_s", "max_deviation_pct", "rms_deviation_pct",
+                *OPEN_LOOP_METRICS)
 """Every metric a run may report, in table order."""
 
 METRIC_UNITS = {"overshoot_pct": "%", "rise_time_s": "s", "settling_time_s": "s",
                 "steady_state_error_pct": "%", "iae": None, "recovery_time_s": "s",
-                "max_deviation_pct": "%", "rms_deviation_pct": "%"}
+                "max_deviation_pct": "%", "rms_deviation_pct": "%",
+                "final_omega1_rad_s": "rad/s", "final_omega2_rad_s": "rad/s",
+                "ring_frequency_hz": "Hz", "damping_ratio": "1"}
 """The unit of each metric; ``iae``'s is the output's unit times s (see :func:`metric_unit`)."""
 
 STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
@@ -246,3 +254,52 @@ def _first_crossing(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
         return float(t[0])
     y0, y1 = y[k - 1], y[k]
     return float(t[k - 1] + (t[k] - t[k - 1]) * (level - y0) / (y1 - y0))
+
+
+def open_loop_metrics(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray
+                      ) -> dict[str, float | None]:
+    """What an open-loop test shows: the final speeds and the ring of joint II on its spring.
+
+    The ring is read off the twist rate ``omega1 - omega2`` (it oscillates about zero while
+    both joints speed up): its frequency from the mean spacing of its maxima, interpolated
+    by a parabola through each maximum and its neighbours, and its damping ratio from the
+    logarithmic decrement ``delta`` of successive maxima (the median, the first maximum left
+    out: it carries the start), ``zeta = delta / sqrt(4 pi^2 + delta^2)``.  The final speeds
+    are the means over the last whole period of the ring (the last sample without one).
+
+    Parameters
+    ----------
+    t : ndarray
+        Times, s, equally spaced.
+    omega1, omega2 : ndarray
+        The speeds of joints I and II, rad/s.
+
+    Returns
+    -------
+    dict
+        ``final_omega1_rad_s``, ``final_omega2_rad_s``, ``ring_frequency_hz`` and
+        ``damping_ratio`` (None when fewer than three maxima ring).
+    """
+    times, heights = _maxima(t, omega1 - omega2)
+    frequency = zeta = None
+    last = np.ones(len(t), dtype=bool) if len(t) == 1 else t >= t[-1]
+    if len(times) >= 3:
+        frequency = float(1.0 / np.mean(np.diff(times)))
+        delta = float(np.median(np.log(heights[1:-1] / heights[2:]))) if len(times) >= 4 \
+            else float(np.log(heights[1] / heights[2]))
+        zeta = delta / math.sqrt(4.0 * math.pi**2 + delta**2)
+        last = t > t[-1] - 1.0 / frequency
+    return {"final_omega1_rad_s": float(np.mean(omega1[last])),
+            "final_omega2_rad_s": float(np.mean(omega2[last])),
+            "ring_frequency_hz": frequency, "damping_ratio": zeta}
+
+
+def _maxima(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Times and heights of the positive local maxima of ``y``, each refined by a parabola."""
+    inner = np.flatnonzero((y[1:-1] > y[:-2]) & (y[1:-1] >= y[2:]) & (y[1:-1] > 0.0)) + 1
+    before, peak, after = y[inner - 1], y[inner], y[inner + 1]
+    curvature = before - 2.0 * peak + after
+    offset = np.divide(0.5 * (before - after), curvature, out=np.zeros(len(inner)),
+                       where=curvature != 0.0)
+    step = t[1] - t[0] if len(t) > 1 else 0.0
+    return t[inner] + offset * step, peak - 0.25 * (before - after) * offset

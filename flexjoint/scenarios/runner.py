@@ -25,8 +25,14 @@ from flexjoint.build import ensure_built
 from flexjoint.cosim.master import Experiment, Master, SimulationError
 from flexjoint.cosim.names import instance_of, split_name, values_of
 from flexjoint.errors import UserError
+from flexjoint.fmu.plant.variables import MODEL_NAME as PLANT_MODEL
 from flexjoint.scenarios.checks import FmuInfo, buildable_models, check_against_fmus
-from flexjoint.scenarios.metrics import METRIC_NAMES, metric_unit, response_metrics
+from flexjoint.scenarios.metrics import (
+    METRIC_NAMES,
+    metric_unit,
+    open_loop_metrics,
+    response_metrics,
+)
 from flexjoint.scenarios.schema import Run, Scenario, load_scenario
 
 __all__ = ["CONTROLLER_INSTANCE", "RunResult", "experiment_for", "metrics_document",
@@ -156,15 +162,17 @@ def run_scenario(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
             raise UserError(f"{scenario.source}: runs.{run.name}: {exc}") from None
         controller = infos[run.name].get(CONTROLLER_INSTANCE)
         result = RunResult(run, controller.model_name if controller else None, rows,
-                           run_metrics(scenario, run, rows), _units(rows, infos[run.name]))
+                           run_metrics(scenario, run, rows, _plant_of(infos[run.name])),
+                           _units(rows, infos[run.name]))
         results.append(result)
         if on_run is not None:
             on_run(result)
     return results
 
 
-def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray) -> dict[str, float | None]:
-    """The metrics of one run (empty when the scenario names no ``[metrics] output``).
+def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray, plant: str | None = None
+                ) -> dict[str, float | None]:
+    """The metrics of one run.
 
     Parameters
     ----------
@@ -174,16 +182,30 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray) -> dict[str, flo
         The run (its events).
     rows : numpy.ndarray
         The run's recorded rows.
+    plant : str, optional
+        The instance of the plant, for a scenario without setpoint and metrics output.
 
     Returns
     -------
     dict
-        See :func:`flexjoint.scenarios.metrics.response_metrics`.
+        With a setpoint and a metrics output,
+        :func:`flexjoint.scenarios.metrics.response_metrics`; without, and with both speeds
+        of ``plant`` recorded, :func:`flexjoint.scenarios.metrics.open_loop_metrics`; else
+        empty.
     """
-    if scenario.metrics_output is None or scenario.setpoint is None:
+    if scenario.metrics_output is not None and scenario.setpoint is not None:
+        return response_metrics(rows["time"], rows[scenario.metrics_output],
+                                scenario.setpoint.value, run.first_event(), run.noise_start())
+    speeds = (f"{plant}.omega1", f"{plant}.omega2")
+    if plant is None or not set(speeds) <= set(rows.dtype.names):
         return {}
-    return response_metrics(rows["time"], rows[scenario.metrics_output],
-                            scenario.setpoint.value, run.first_event(), run.noise_start())
+    return open_loop_metrics(rows["time"], rows[speeds[0]], rows[speeds[1]])
+
+
+def _plant_of(infos: Mapping[str, FmuInfo]) -> str | None:
+    """The instance of the plant FMU in a run, if there is exactly one."""
+    plants = [name for name, info in infos.items() if info.model_name == PLANT_MODEL]
+    return plants[0] if len(plants) == 1 else None
 
 
 def metrics_document(scenario: Scenario, results: Iterable[RunResult]) -> dict[str, Any]:

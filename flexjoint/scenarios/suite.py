@@ -20,7 +20,7 @@ import numpy as np
 from flexjoint.build import FMU_DIR
 from flexjoint.errors import UserError
 from flexjoint.scenarios.checks import FmuInfo
-from flexjoint.scenarios.metrics import METRIC_NAMES
+from flexjoint.scenarios.metrics import BAND, METRIC_NAMES
 from flexjoint.scenarios.runner import RunResult
 from flexjoint.scenarios.schema import Scenario
 
@@ -41,7 +41,9 @@ RESULTS_DIR = Path("results")
 HEADINGS = {"overshoot_pct": "overshoot %", "rise_time_s": "rise s",
             "settling_time_s": "settling s", "steady_state_error_pct": "ss error %",
             "iae": "IAE rad", "recovery_time_s": "recovery s",
-            "max_deviation_pct": "max dev %", "rms_deviation_pct": "rms dev %"}
+            "max_deviation_pct": "max dev %", "rms_deviation_pct": "rms dev %",
+            "final_omega1_rad_s": "omega1 end rad/s", "final_omega2_rad_s": "omega2 end rad/s",
+            "ring_frequency_hz": "ring Hz", "damping_ratio": "damping"}
 
 
 @dataclass(frozen=True)
@@ -232,8 +234,8 @@ def format_table(scenario: Scenario, results: Sequence[RunResult]) -> str:
     columns = [m for m in METRIC_NAMES if any(m in r.metrics for r in results)]
     rows = [["run", "controller", *(HEADINGS[m] for m in columns)]]
     for result in results:
-        cells = [_cell(result.metrics.get(m), result.run.paper.get(m)) if m in result.metrics
-                 else "" for m in columns]
+        cells = [_cell(m, result.metrics.get(m), result.run.paper.get(m))
+                 if m in result.metrics else "" for m in columns]
         rows.append([result.run.name, result.controller or "-", *cells])
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = [f"{scenario.name}: {scenario.description}".rstrip(": ")]
@@ -247,6 +249,11 @@ def format_table(scenario: Scenario, results: Sequence[RunResult]) -> str:
     return "\n".join(lines)
 
 
-def _cell(ours: float | None, paper: float | None) -> str:
-    text = "never" if ours is None or not math.isfinite(ours) else f"{ours:.3g}"
+def _cell(metric: str, ours: float | None, paper: float | None) -> str:
+    if ours is None or not math.isfinite(ours):
+        text = "never"
+    elif metric == "recovery_time_s" and ours == 0.0:
+        text = f"never left +-{BAND:.0%}"  # the disturbance never took it out of the band
+    else:
+        text = f"{ours:.3g}"
     return f"{text} ({paper:g})" if paper is not None else text
