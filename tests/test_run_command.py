@@ -15,6 +15,7 @@ from scipy.optimize import brentq
 from flexjoint.cli.main import main
 from flexjoint.cli.run import scenario_files
 from flexjoint.scenarios import outputs
+from flexjoint.scenarios.metrics import OPEN_LOOP_METRICS
 from flexjoint.scenarios.runner import prepare
 from flexjoint.scenarios.schema import load_scenario
 
@@ -69,7 +70,10 @@ def test_id_step_22V_reaches_the_plant_steady_state(tmp_path, fmu_dir, capsys) -
     assert rows["time"][-1] == pytest.approx(10.0) and len(rows) == 2001
     np.testing.assert_array_equal(rows["plant.e_a"], 22.0)
     metrics = json.loads((tmp_path / "id_step_22V" / "metrics.json").read_text())
-    assert metrics == {"scenario": "id_step_22V", "runs": {"open_loop": {"controller": None}}}
+    assert metrics["scenario"] == "id_step_22V"
+    assert metrics["runs"]["open_loop"]["controller"] is None
+    assert set(metrics["runs"]["open_loop"]) - {"controller"} == set(OPEN_LOOP_METRICS)
+    assert metrics["units"]["ring_frequency_hz"] == "Hz"
     assert "open_loop" in capsys.readouterr().out
 
 

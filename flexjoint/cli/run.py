@@ -12,8 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from flexjoint.cli.options import add_fmu_dir, add_overwrite
-from flexjoint.cosim.names import ORDERINGS
+from flexjoint.cli.options import add_scenario_runs
 from flexjoint.errors import UserError
 
 __all__ = ["add_parser", "scenario_files"]
@@ -37,17 +36,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "run", help="run scenarios (the paper's Figs. 8, 9a, 9b ...)",
         description="Run scenario files through the fmpy master; print a comparison table "
                     "and write RUN.csv, metrics.json and plots into DIR/<scenario name>/.")
-    run.add_argument("scenarios", nargs="*", type=Path, metavar="SCENARIO",
-                     help="scenario files (TOML)")
-    run.add_argument("--all", action="store_true",
-                     help="run every scenarios/*.toml as well")
-    run.add_argument("-o", "--output-dir", type=Path, default=Path("results"), metavar="DIR",
-                     help="folder for the results, one sub-folder per scenario "
-                          "(default: results)")
-    run.add_argument("--ordering", choices=ORDERINGS, default=None,
-                     help="override the scenarios' ordering")
-    add_fmu_dir(run)
-    add_overwrite(run)
+    add_scenario_runs(run, "run")
     run.set_defaults(func=_cmd_run)
     return run
 

@@ -12,8 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from flexjoint.cli.options import add_fmu_dir, add_overwrite
-from flexjoint.cosim.names import ORDERINGS
+from flexjoint.cli.options import add_scenario_runs
 from flexjoint.errors import UserError
 
 __all__ = ["add_parser"]
@@ -38,16 +37,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "[[requirements]] and, with --baseline, compare its signals with an "
                     "accepted result. Exit status 0: everything holds; 1: a check fails; "
                     "2: bad input.")
-    test.add_argument("scenarios", nargs="*", type=Path, metavar="SCENARIO",
-                      help="scenario files (TOML)")
-    test.add_argument("--all", action="store_true", help="test every scenarios/*.toml as well")
-    test.add_argument("-o", "--output-dir", type=Path, default=Path("results"), metavar="DIR",
-                      help="folder for the results, one sub-folder per scenario "
-                           "(default: results)")
-    test.add_argument("--ordering", choices=ORDERINGS, default=None,
-                      help="override the scenarios' ordering")
-    add_fmu_dir(test)
-    add_overwrite(test)
+    add_scenario_runs(test, "test")
     test.add_argument("--junit", type=Path, default=None, metavar="FILE.xml",
                       help="write the verdicts as JUnit XML")
     test.add_argument("--html", type=Path, default=None, metavar="FILE.html",
