@@ -242,19 +242,12 @@ def save_baselines(directory: str | Path, scenario: Scenario, results: Sequence[
     list of Path
         The files written.
     """
-    from fmpy.util import write_csv
+    from flexjoint.scenarios.outputs import write_run_csvs
 
     folder = Path(directory) / scenario.name
-
-    def write(staging: Path) -> list[str]:
-        names = []
-        for result in results:
-            write_csv(staging / f"{result.run.name}.csv", result.rows)
-            names.append(f"{result.run.name}.csv")
-        return names
-
-    return [folder / name
-            for name in write_folder_atomically(folder, write, overwrite=overwrite)]
+    names = write_folder_atomically(folder, lambda staging: write_run_csvs(staging, results),
+                                    overwrite=overwrite)
+    return [folder / name for name in names]
 
 
 def load_baselines(directory: str | Path, scenario: Scenario

@@ -30,7 +30,7 @@ from flexjoint.atomic import write_folder_atomically
 from flexjoint.scenarios.runner import RunResult, metrics_document
 from flexjoint.scenarios.schema import Scenario
 
-__all__ = ["write_results"]
+__all__ = ["write_results", "write_run_csvs"]
 
 GAINS = ("Kp", "Ki", "Kd")
 TRANSIENT = 0.5
@@ -66,12 +66,17 @@ def write_results(folder: Path, scenario: Scenario, results: Sequence[RunResult]
     return [folder / name for name in names]
 
 
-def _write_all(staging: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[str]:
+def write_run_csvs(folder: Path, results: Sequence[RunResult]) -> list[str]:
+    """Write ``RUN.csv`` of each run into ``folder`` (fmpy's layout); return the file names."""
     names = []
     for result in results:
-        name = f"{result.run.name}.csv"
-        write_csv(staging / name, result.rows)
-        names.append(name)
+        names.append(f"{result.run.name}.csv")
+        write_csv(folder / names[-1], result.rows)
+    return names
+
+
+def _write_all(staging: Path, scenario: Scenario, results: Sequence[RunResult]) -> list[str]:
+    names = write_run_csvs(staging, results)
     (staging / "metrics.json").write_text(
         json.dumps(_json_ready(metrics_document(scenario, results)), indent=2) + "\n")
     names.append("metrics.json")
