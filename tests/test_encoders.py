@@ -10,7 +10,7 @@ from flexjoint.fmu.plant.core import steady_state_voltage
 from scipy.optimize import brentq
 
 from flexjoint.identification.encoders import encoder_counts, moving_average, speeds_from_angles
-from flexjoint.identification.model import simulate_angles
+from flexjoint.identification.model import simulate_angles, simulate_speeds
 from flexjoint.identification.rig_test import (
     RigTest,
     measure,
@@ -108,3 +108,23 @@ def test_the_fmu_experiment_matches_the_core_and_the_force_balance(plant_fmu):
     assert rows.dtype.names == ("time", "e_a", "omega1", "omega2")
     assert np.mean(rows["omega1"][-400:]) == pytest.approx(omega, rel=1e-3)
     assert rows["time"][-1] == pytest.approx(10.0) and rows["omega1"][0] == 0.0
+
+
+def test_the_models_instantaneous_speeds_are_the_fmus_own(plant_fmu):
+    """``simulate_speeds(..., "instantaneous")`` is what the plant FMU outputs as omega1,
+    omega2 (through fmpy), smoothed as asked; ``"difference"`` is the FMU's angle change over
+    each sample period."""
+    params = {"K": 0.00215, "C1": 1.6e-4, "f1": 0.121}
+    spec = RigTest(duration=1.0, parameters=params)
+    e_a = voltage_profile(spec)
+    states = run_plant_fmu(plant_fmu, e_a, spec.step, params)
+    fmu_speeds = np.column_stack([states["omega1"], states["omega2"]])
+    fmu_angles = np.column_stack([states["theta1"], states["theta2"]])
+    for smooth in (1, 4):
+        model = simulate_speeds(params, e_a, spec.step, smooth, "instantaneous")
+        assert np.allclose(model, moving_average(fmu_speeds, smooth), rtol=1e-9, atol=1e-9)
+        model = simulate_speeds(params, e_a, spec.step, smooth, "difference")
+        expected = moving_average(speeds_from_angles(fmu_angles, spec.step), smooth)
+        assert np.allclose(model, expected, rtol=1e-9, atol=1e-9)
+    # at the start of the step the two differ by about a factor of two
+    assert 1.6 < fmu_speeds[1, 0] / speeds_from_angles(fmu_angles, spec.step)[1, 0] < 2.4

@@ -8,7 +8,7 @@ import pytest
 from flexjoint.fmu.plant.parameters import DEFAULTS
 
 from flexjoint.identification.encoders import moving_average, speeds_from_angles
-from flexjoint.identification.model import UNKNOWN, known_parameters, simulate_angles
+from flexjoint.identification.model import UNKNOWN, known_parameters, simulate_states
 from flexjoint.identification.records import record_from_arrays
 from flexjoint.identification.rig_test import RigTest, voltage_profile
 from flexjoint.identification.rls import recursive_least_squares, regression_form, rls_estimate
@@ -27,27 +27,36 @@ def test_recursion_reaches_the_batch_least_squares_solution():
     assert np.allclose(p, np.linalg.inv(h.T @ h), rtol=1e-5)
 
 
-def record_for(levels: tuple[float, ...], smooth: int):
-    """Noise-free measured speeds of the default plant (angle differences, smoothed)."""
+def record_for(levels: tuple[float, ...], smooth: int, speeds: str = "difference"):
+    """Noise-free measured speeds of the default plant (angle differences or the plant's
+    instantaneous speeds, smoothed)."""
     spec = RigTest(levels=levels, smooth=smooth)
     e_a = voltage_profile(spec)
-    angles = simulate_angles(TRUTH, e_a, spec.step)
-    speeds = moving_average(speeds_from_angles(angles, spec.step), smooth)
-    return record_from_arrays("core", np.arange(len(e_a)) * spec.step, e_a, speeds[:, 0],
-                              speeds[:, 1])
+    states = simulate_states(TRUTH, e_a, spec.step)
+    if speeds == "difference":
+        raw = speeds_from_angles(states[:, 0::2], spec.step)
+    else:
+        raw = states[:, 1::2]
+    measured = moving_average(raw, smooth)
+    return record_from_arrays("core", np.arange(len(e_a)) * spec.step, e_a, measured[:, 0],
+                              measured[:, 1])
 
 
+@pytest.mark.parametrize("speeds", ["difference", "instantaneous"])
 @pytest.mark.parametrize("smooth", [1, 4])
-def test_the_regression_form_holds_on_exact_data(smooth):
+def test_the_regression_form_holds_on_exact_data(smooth, speeds):
     """z - h kappa at the true parameters is small against z itself: eq. (13) holds to the
-    order (omega_n h)**2 of the central differences."""
-    record = record_for((22.0,), smooth)
-    reg = regression_form(record, known_parameters(), smooth)
+    order (omega_n h)**2 of the central differences.  Instantaneous speeds give the angles by
+    the trapezoidal rule only, whose error over the start-up's fast transient (a time
+    constant of about one sample) stays in the spring's twist: 0.8 % on joint II's row."""
+    record = record_for((22.0,), smooth, speeds)
+    reg = regression_form(record, known_parameters(), smooth, speeds)
+    bound = 2e-3 if speeds == "difference" else 1e-2
     kappa = np.array([TRUTH[name] for name in UNKNOWN])
     error = reg.z - np.einsum("kri,i->kr", reg.h, kappa)
     assert len(reg.index) > 1800  # only the start and near-stops are left out
     for r in range(2):
-        assert np.sqrt(np.mean(error[:, r] ** 2)) < 2e-3 * np.sqrt(np.mean(reg.z[:, r] ** 2))
+        assert np.sqrt(np.mean(error[:, r] ** 2)) < bound * np.sqrt(np.mean(reg.z[:, r] ** 2))
 
 
 def test_rls_on_exact_multilevel_data_finds_all_five():

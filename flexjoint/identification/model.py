@@ -7,7 +7,9 @@ from the datasheet); they come from ``flexjoint.fmu.plant.parameters.DEFAULTS`` 
 
 The model output is computed by the plant core itself (``flexjoint.fmu.plant.core``: eqs. 1-10 with
 stick-slip friction, exact zero-order hold), never by a copy of its equations, and then
-measured as the rig measures: angle differences over each sample period, then the causal
+measured as the record's speeds were (:data:`SPEEDS`): ``"difference"``, as the rig measures,
+the angle difference over each sample period; ``"instantaneous"``, as a tachometer or a
+simulator reports, the speed at the sample instant.  Either then goes through the causal
 moving average of :mod:`flexjoint.identification.encoders`.
 """
 
@@ -24,8 +26,8 @@ from flexjoint.fmu.plant.parameters import DEFAULTS
 from flexjoint.fmu.plant.variables import MODEL_NAME
 from flexjoint.identification.encoders import moving_average, speeds_from_angles
 
-__all__ = ["PRIORS", "UNKNOWN", "UNKNOWN_UNITS", "known_parameters", "load_known_parameters",
-           "simulate_angles", "simulate_speeds"]
+__all__ = ["PRIORS", "SPEEDS", "UNKNOWN", "UNKNOWN_UNITS", "check_speeds", "known_parameters",
+           "load_known_parameters", "simulate_angles", "simulate_speeds", "simulate_states"]
 
 UNKNOWN = ("K", "C1", "C2", "f1", "f2")
 """The parameters the identification estimates, in this order everywhere."""
@@ -35,6 +37,37 @@ PRIORS: dict[str, float] = {"K": 0.002285, "C1": 4.2e-6, "C2": 4.2e-6, "f1": 0.0
 viscous friction; f1, f2 taken as 0 (section 3)."""
 
 UNKNOWN_UNITS = {name: DEFAULTS[name].unit for name in UNKNOWN}
+
+SPEEDS = {
+    "difference": "the angle change over the sample period that ends at the row (an encoder "
+                  "rig: count differences)",
+    "instantaneous": "the speed at the sample instant (a tachometer, a simulator's output)",
+}
+"""What a record's speed columns mean, before the moving average: convention -> meaning."""
+
+
+def check_speeds(speeds: str) -> str:
+    """The speed convention, checked.
+
+    Parameters
+    ----------
+    speeds : str
+        A key of :data:`SPEEDS`.
+
+    Returns
+    -------
+    str
+        ``speeds``.
+
+    Raises
+    ------
+    UserError
+        When it is not one of :data:`SPEEDS`.
+    """
+    if speeds not in SPEEDS:
+        raise UserError(f"speeds: {speeds!r} is not a speed convention (known: "
+                        f"{', '.join(SPEEDS)})")
+    return speeds
 
 
 def known_parameters(overrides: Mapping[str, float] | None = None) -> dict[str, float]:
@@ -55,6 +88,32 @@ def known_parameters(overrides: Mapping[str, float] | None = None) -> dict[str, 
     return known
 
 
+def simulate_states(params: Mapping[str, float], e_a: np.ndarray, step: float
+                    ) -> np.ndarray:
+    """The angles and speeds of both joints for a voltage record, from rest, by the plant core.
+
+    Parameters
+    ----------
+    params : mapping
+        Plant parameters (SI), defaults for the missing ones.
+    e_a : ndarray, shape (n,)
+        Voltage held over the sample period ending at each row (row 0: the start).
+    step : float
+        Sample period, s.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        ``theta1``, ``omega1``, ``theta2``, ``omega2`` at each sample instant, SI.
+    """
+    plant = PlantIntegrator(build_model(params))
+    states = np.zeros((len(e_a), 4))
+    for k in range(1, len(e_a)):
+        plant.step(float(e_a[k]), 0.0, step)
+        states[k] = plant.z[:4]
+    return states
+
+
 def simulate_angles(params: Mapping[str, float], e_a: np.ndarray, step: float) -> np.ndarray:
     """The angles of both joints for a voltage record, from rest, by the plant core.
 
@@ -72,18 +131,11 @@ def simulate_angles(params: Mapping[str, float], e_a: np.ndarray, step: float) -
     ndarray, shape (n, 2)
         ``theta1``, ``theta2`` at each row, rad.
     """
-    plant = PlantIntegrator(build_model(params))
-    angles = np.zeros((len(e_a), 2))
-    for k in range(1, len(e_a)):
-        plant.step(float(e_a[k]), 0.0, step)
-        z = plant.z
-        angles[k, 0] = z[0]
-        angles[k, 1] = z[2]
-    return angles
+    return simulate_states(params, e_a, step)[:, 0::2].copy()
 
 
 def simulate_speeds(params: Mapping[str, float], e_a: np.ndarray, step: float,
-                    smooth: int) -> np.ndarray:
+                    smooth: int, speeds: str = "difference") -> np.ndarray:
     """The model's measured speeds for a voltage record, from rest.
 
     Parameters
@@ -96,15 +148,22 @@ def simulate_speeds(params: Mapping[str, float], e_a: np.ndarray, step: float,
         Sample period, s.
     smooth : int
         Order of the causal moving average applied to the speeds (1: none).
+    speeds : str
+        What a speed is (:data:`SPEEDS`): ``"difference"``, the angle change over the
+        sample period, or ``"instantaneous"``.
 
     Returns
     -------
     ndarray, shape (n, 2)
-        ``omega1``, ``omega2`` as the encoders and the smoothing would report them, without
-        the rounding to whole counts.
+        ``omega1``, ``omega2`` as the record's measurement and smoothing would report them,
+        without the rounding to whole counts.
     """
-    angles = simulate_angles(params, e_a, step)
-    return moving_average(speeds_from_angles(angles, step), smooth)
+    states = simulate_states(params, e_a, step)
+    if check_speeds(speeds) == "instantaneous":
+        raw = states[:, 1::2]
+    else:
+        raw = speeds_from_angles(states[:, 0::2], step)
+    return moving_average(raw, smooth)
 
 
 def load_known_parameters(path: Path | None) -> dict[str, float]:

@@ -11,18 +11,20 @@ So, for the rows of ``omega1`` (eq. 8) and ``omega2`` (eq. 9),
 
 where ``A0`` is ``A`` with the unknowns at zero and ``A_p = A(kappa_p = 1) - A0``, both
 taken from ``build_model``.  The measured speeds are smoothed averages, so every term is
-taken through the same measurement (mean over a sample period, then the moving average):
-the angles are the running sums of the speeds, the current follows from the electrical
+taken through the same measurement (mean over a sample period or the value at the sample
+instant, as the record's speeds are, then the moving average): the angles are the running
+sums of the speeds (less half a sample of speed for instantaneous speeds, the trapezoidal
+rule), the current follows from the electrical
 row (eq. 4) at quasi-steady state (its pole, ``-R/L``, is far faster than a sample), and
 the acceleration is the central difference of the speeds.  The form is exact up to terms of
 order ``(omega_n h)**2`` (a few 1e-4 here); the output-error fit removes that bias.
 Samples near a stop of either joint (where stiction holds) or near a voltage step (where
-the current is not quasi-static) are left out.
+the current is not quasi-static) are left out.  Several records stack their equations.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,7 +90,8 @@ def _structure(known: Mapping[str, float]) -> tuple[np.ndarray, list[np.ndarray]
     return base.a, slopes, base.b
 
 
-def regression_form(record: Record, known: Mapping[str, float], smooth: int) -> Regression:
+def regression_form(record: Record, known: Mapping[str, float], smooth: int,
+                    speeds: str = "difference") -> Regression:
     """Build ``z`` and ``h`` of eq. (13) for the samples where the form holds.
 
     Parameters
@@ -99,22 +102,27 @@ def regression_form(record: Record, known: Mapping[str, float], smooth: int) -> 
         The known parameters.
     smooth : int
         The moving average order the record's speeds went through.
+    speeds : str
+        What the speeds are (:data:`flexjoint.identification.model.SPEEDS`).
 
     Returns
     -------
     Regression
     """
     a0, slopes, b = _structure(known)
-    step, speeds = record.step, record.speeds
-    angles_smoothed = step * np.cumsum(speeds, axis=0)  # = moving average of the angles
-    angles = 0.5 * (angles_smoothed + np.vstack([np.zeros((1, 2)), angles_smoothed[:-1]]))
+    step, measured = record.step, record.speeds
+    angles_smoothed = step * np.cumsum(measured, axis=0)  # = moving average of the angles
+    if speeds == "instantaneous":  # trapezoidal rule: the angle at the sample instant
+        angles = angles_smoothed - 0.5 * step * measured
+    else:  # the mean angle over the sample period, which the mean speed belongs to
+        angles = 0.5 * (angles_smoothed + np.vstack([np.zeros((1, 2)), angles_smoothed[:-1]]))
     voltage = moving_average(record.e_a, smooth)
-    current = -(a0[4, 1] * speeds[:, 0] + b[4, 0] * voltage) / a0[4, 4]  # eq. (4), di/dt = 0
-    x = np.column_stack([angles[:, 0], speeds[:, 0], angles[:, 1], speeds[:, 1], current])
-    rate = np.zeros_like(speeds)
-    rate[1:-1] = (speeds[2:] - speeds[:-2]) / (2.0 * step)
+    current = -(a0[4, 1] * measured[:, 0] + b[4, 0] * voltage) / a0[4, 4]  # eq. (4), di/dt = 0
+    x = np.column_stack([angles[:, 0], measured[:, 0], angles[:, 1], measured[:, 1], current])
+    rate = np.zeros_like(measured)
+    rate[1:-1] = (measured[2:] - measured[:-2]) / (2.0 * step)
     index = _usable_rows(record, smooth)
-    x, rate, voltage, sign = x[index], rate[index], voltage[index], np.sign(speeds[index])
+    x, rate, voltage, sign = x[index], rate[index], voltage[index], np.sign(measured[index])
     z = np.empty((len(index), 2))
     h = np.empty((len(index), 2, len(UNKNOWN)))
     for r, row in enumerate(_ROWS):
@@ -171,7 +179,8 @@ def recursive_least_squares(z: np.ndarray, h: np.ndarray, start: np.ndarray,
     return kappa, p
 
 
-def rls_estimate(record: Record, known: Mapping[str, float], smooth: int) -> RlsResult:
+def rls_estimate(records: Record | Sequence[Record], known: Mapping[str, float], smooth: int,
+                 speeds: str = "difference") -> RlsResult:
     """Estimate the unknowns by RLS from the paper's priors.
 
     Each joint's equations are weighted by the inverse of their error level (from a first
@@ -179,18 +188,23 @@ def rls_estimate(record: Record, known: Mapping[str, float], smooth: int) -> Rls
 
     Parameters
     ----------
-    record : Record
-        The measurements.
+    records : Record or sequence of Record
+        The measurements; several records stack their equations.
     known : mapping
         The known parameters.
     smooth : int
-        The moving average order of the record.
+        The moving average order of the records.
+    speeds : str
+        What the speeds are (:data:`flexjoint.identification.model.SPEEDS`).
 
     Returns
     -------
     RlsResult
     """
-    reg = regression_form(record, known, smooth)
+    records = (records,) if isinstance(records, Record) else tuple(records)
+    forms = [regression_form(record, known, smooth, speeds) for record in records]
+    reg = Regression(np.concatenate([f.z for f in forms]), np.concatenate([f.h for f in forms]),
+                     np.concatenate([f.index for f in forms]))
     if len(reg.index) < len(UNKNOWN) * 4:
         nan = {name: float("nan") for name in UNKNOWN}
         return RlsResult(nan, dict(nan), len(reg.index), (float("nan"),) * 2)
