@@ -1,10 +1,12 @@
 """``flexjoint experiment`` and ``flexjoint identify``: the identification test and its fit.
 
 ``experiment`` runs the paper's test (section 3) on the plant FMU and measures it as the rig
-does (:mod:`flexjoint.identification.rig_test`); ``identify`` estimates K, C1, C2, f1, f2 from such
-a record (:mod:`flexjoint.identification.fit`), prints the report, writes the parameter file that
-``flexjoint build --params`` accepts, and with ``--plot`` the figures like Figs. 4-5.
-A fit that does not converge prints its figures, writes nothing and exits with status 1.
+does (:mod:`flexjoint.identification.rig_test`); ``identify`` estimates K, C1, C2, f1, f2
+from one record or several (:mod:`flexjoint.identification.fit`), prints the report, writes
+the parameter file that ``flexjoint build --params`` accepts, and with ``--plot`` the figures
+like Figs. 4-5.  A fit that does not converge, or whose model does not reproduce the data,
+prints its report and exits with status 1; it writes no parameter file (a poor fit's only
+with ``--accept-poor-fit``), and never one that the build would refuse.
 """
 
 from __future__ import annotations
@@ -19,13 +21,14 @@ from flexjoint.atomic import check_output_folder
 from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.errors import UserError
 from flexjoint.identification.encoders import COUNTS_PER_REV
-from flexjoint.identification.model import load_known_parameters
+from flexjoint.identification.model import SPEEDS, load_known_parameters
 from flexjoint.progress import Progress
 
 __all__ = [
     "EXPECTED_SIMULATIONS",
     "SimulationCounter",
     "add_parser",
+    "parse_columns",
     "run_experiment",
     "run_identify",
 ]
@@ -33,7 +36,10 @@ __all__ = [
 PLANT = "FlexibleJointPlant"
 EXPECTED_SIMULATIONS = 100
 """A typical identification's simulations, the length of its progress bar."""
-_NOT_CONVERGED = 1
+_FAILED = 1
+"""Exit status of a fit that did not converge, does not reproduce its data or gives values
+the build refuses."""
+_COLUMNS_HINT = "--columns time=T,e_a=U,omega1=W1,omega2=W2 reads other names"
 
 
 def add_parser(subparsers: Any) -> None:
@@ -87,19 +93,39 @@ def _add_experiment(subparsers: Any) -> None:
 
 def _add_identify(subparsers: Any) -> None:
     ide = subparsers.add_parser(
-        "identify", help="estimate K, C1, C2, f1, f2 from a test record",
-        description="Estimate K, C1, C2, f1, f2 (the others known) from a CSV time, e_a, "
-                    "omega1, omega2 that starts at rest: RLS (eqs. 13-14), then an "
-                    "output-error fit simulating the plant core.  Prints the estimates, "
-                    "standard errors, RMS errors, correlations and what the data do not "
-                    "determine; writes a parameter file for flexjoint build --params.")
-    ide.add_argument("data", type=Path, metavar="DATA.csv", help="the record")
+        "identify", help="estimate K, C1, C2, f1, f2 from test records",
+        description="Estimate K, C1, C2, f1, f2 (the others known) from one record or "
+                    "several, each a CSV of time, e_a, omega1, omega2 that starts at rest "
+                    "(the layouts of flexjoint experiment, flexjoint run and fmpy simulate "
+                    "are read as they stand): RLS (eqs. 13-14), then an output-error fit "
+                    "simulating the plant core, bounded to physical values.  Prints the "
+                    "estimates, standard errors, RMS errors against the noise with a verdict, "
+                    "correlations and what the data do not determine; writes a parameter "
+                    "file for flexjoint build --params when the model reproduces the data.  "
+                    "Exit status 1: the fit did not converge or does not reproduce the data.")
+    ide.add_argument("data", type=Path, nargs="+", metavar="DATA.csv",
+                     help="the records (several: one parameter set fitted to all, each "
+                          "simulated from its own start at rest; one sample period)")
     ide.add_argument("-o", "--output", type=Path, default=None, metavar="PARAMS.toml",
                      help="the parameter file to write (default: DATA_params.toml beside "
-                          "the data)")
+                          "the first record)")
+    ide.add_argument("--speeds", choices=tuple(SPEEDS), default="difference",
+                     help="what the speed columns are: difference, the angle change over the "
+                          "sample period (an encoder rig, flexjoint experiment; the default), "
+                          "or instantaneous, the speed at the sample instant (a tachometer, "
+                          "flexjoint run, fmpy simulate); the model's speeds are measured the "
+                          "same way")
     ide.add_argument("--smooth", type=int, default=4, metavar="N",
                      help="the moving average order the data went through, applied to the "
                           "model too (default 4; 1: none)")
+    ide.add_argument("--columns", default=None, metavar="Q=NAME,...",
+                     help="the columns to read for time, e_a, omega1, omega2 when their "
+                          "names fit no known layout, e.g. time=t,e_a=u,omega1=w1,omega2=w2 "
+                          "(default: time, e_a, omega1, omega2, or one instance's "
+                          "INSTANCE.e_a, INSTANCE.omega1, INSTANCE.omega2)")
+    ide.add_argument("--accept-poor-fit", action="store_true",
+                     help="write the parameter file even when the model does not reproduce "
+                          "the data (the exit status is still 1)")
     ide.add_argument("--plot", type=Path, default=None, metavar="DIR",
                      help="write fig4_joint1.png and fig5_joint2.png (like Figs. 4-5) here")
     add_overwrite(ide)
@@ -134,37 +160,100 @@ def run_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_columns(text: str | None) -> dict[str, str]:
+    """``--columns time=t,e_a=u,...`` as a mapping of quantity to column name.
+
+    Parameters
+    ----------
+    text : str or None
+        The option's value.
+
+    Returns
+    -------
+    dict
+        Quantity to column, checked (empty for None).
+
+    Raises
+    ------
+    UserError
+        An item that is not ``QUANTITY=COLUMN``, an unknown quantity, or a column given twice.
+    """
+    from flexjoint.identification.records import check_columns
+
+    if text is None:
+        return {}
+    mapping: dict[str, str] = {}
+    for item in text.split(","):
+        quantity, equals, name = item.partition("=")
+        if not equals:
+            raise UserError(f"--columns: {item.strip()!r} is not QUANTITY=COLUMN (e.g. "
+                            "time=t,e_a=u,omega1=w1,omega2=w2)")
+        if quantity.strip() in mapping:
+            raise UserError(f"--columns: {quantity.strip()} given twice")
+        mapping[quantity.strip()] = name
+    try:
+        return check_columns(mapping)
+    except UserError as exc:
+        raise UserError(f"--columns: {exc}") from None
+
+
 def run_identify(args: argparse.Namespace) -> int:
-    """``flexjoint identify``: fit, report, write the parameter file (and plots)."""
-    from flexjoint.identification.fit import identify
-    from flexjoint.identification.records import read_record
-    from flexjoint.identification.report import format_report, plot_fit, write_parameter_file
+    """``flexjoint identify``: fit, report, verdict, write the parameter file (and plots)."""
+    from flexjoint.identification.fit import check_records, identify
+    from flexjoint.identification.records import LayoutError, read_record
+    from flexjoint.identification.report import (
+        format_report,
+        parameter_problems,
+        plot_fit,
+        write_parameter_file,
+    )
     if args.smooth < 1:
         raise UserError(f"--smooth: {args.smooth} must be >= 1 (1: no smoothing)")
     if args.max_evaluations < 1:
         raise UserError(f"--max-evaluations: {args.max_evaluations} must be >= 1")
+    columns = parse_columns(args.columns)
     known = load_known_parameters(args.params)
-    record = read_record(args.data)
+    try:
+        records = check_records([read_record(path, columns) for path in args.data])
+    except LayoutError as exc:
+        raise UserError(f"{exc} ({_COLUMNS_HINT})") from None
     if args.plot is not None:
         check_output_folder(args.plot, args.overwrite)
     started = time.perf_counter()
-    with Progress(EXPECTED_SIMULATIONS, "identify") as progress:
+    with Progress(EXPECTED_SIMULATIONS * len(records), "identify") as progress:
         counter = SimulationCounter(progress)
-        ident = identify(record, known, args.smooth, args.max_evaluations, counter)
+        ident = identify(records, known, args.smooth, args.max_evaluations, counter,
+                         speeds=args.speeds)
         counter.finish()
     report = format_report(ident, time.perf_counter() - started)
     print(report)
     if not ident.fit.converged:
         print(f"flexjoint identify: the fit did not converge within {args.max_evaluations} "
               "evaluations per stage; no parameter file written", file=sys.stderr)
-        return _NOT_CONVERGED
-    output = args.output or args.data.with_name(f"{args.data.stem}_params.toml")
-    write_parameter_file(output, ident, report)
-    print(f"written: {output}")
-    if args.plot is not None:
+        return _FAILED
+    if args.plot is not None:  # the figures show where a poor fit misses, too
         for path in plot_fit(args.plot, ident, args.overwrite):
             print(f"written: {path}")
-    return 0
+    problems = parameter_problems(ident)
+    if problems:
+        print(f"flexjoint identify: flexjoint build would refuse the estimates "
+              f"({'; '.join(problems)}); no parameter file written", file=sys.stderr)
+        return _FAILED
+    status = 0
+    if not ident.verdict.reproduces:
+        status = _FAILED
+        written = ("written anyway (--accept-poor-fit)" if args.accept_poor_fit else
+                   "no parameter file written (--accept-poor-fit writes it anyway)")
+        print(f"flexjoint identify: the model does not reproduce the data (see the verdict "
+              f"above): check --speeds (here {args.speeds}), --smooth (here {args.smooth}), "
+              f"that each record starts at rest, and the known parameters (--params); "
+              f"{written}", file=sys.stderr)
+        if not args.accept_poor_fit:
+            return status
+    output = args.output or args.data[0].with_name(f"{args.data[0].stem}_params.toml")
+    write_parameter_file(output, ident, report)
+    print(f"written: {output}")
+    return status
 
 
 class SimulationCounter:

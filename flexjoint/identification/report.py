@@ -2,10 +2,12 @@
 
 The TOML file is a parameter file (``[FlexibleJointPlant]`` with the five
 estimates, and the known parameters that differ from the defaults), so ``flexjoint build
---params`` bakes it into the plant FMU.  The report (estimates, standard errors, RMS errors,
-correlations) heads it as comments: the build accepts only tables named after FMUs.
-The plots follow Figs. 4 and 5 of the paper: measured and model speed of each joint, and
-the error.
+--params`` bakes it into the plant FMU; :func:`parameter_problems` applies the build's own
+check (``flexjoint.fmu.plant.parameters.validate``) first, and :func:`write_parameter_file`
+writes no file that fails it.  The report (estimates, standard errors, RMS errors against
+the noise and the verdict, correlations, what the data determine) heads it as comments: the
+build accepts only tables named after FMUs.  The plots follow Figs. 4 and 5 of the paper:
+measured and model speed of each joint, and the error.
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from flexjoint.atomic import write_folder_atomically, write_text_atomically
-from flexjoint.fmu.plant.parameters import DEFAULTS
+from flexjoint.fmu.plant.parameters import DEFAULTS, validate
 from flexjoint.identification.fit import EARLY, KNOWN_ERROR, Identification
-from flexjoint.identification.model import PRIORS, UNKNOWN, UNKNOWN_UNITS
+from flexjoint.identification.model import PRIORS, SPEEDS, UNKNOWN, UNKNOWN_UNITS
+from flexjoint.identification.verdict import LIMIT
 from flexjoint.params import format_toml
 
-__all__ = ["CORRELATED", "format_report", "identifiability", "parameter_tables", "plot_fit",
-           "write_parameter_file"]
+__all__ = ["CORRELATED", "combination", "format_report", "format_verdict", "identifiability",
+           "parameter_problems", "parameter_tables", "plot_fit", "write_parameter_file"]
 
 CORRELATED = 0.95
 """|correlation| above which two estimates count as hardly separable."""
@@ -34,13 +37,18 @@ _AMPLIFIED = 5.0
 """An estimate that moves this many times the error of a known parameter depends on it."""
 
 
-def _levels(ident: Identification) -> list[float]:
-    """The distinct voltages held in the record, in order of appearance."""
+def _levels(e_a: np.ndarray) -> list[float]:
+    """The distinct voltages held in a record, in order of appearance."""
     seen: list[float] = []
-    for value in ident.record.e_a.tolist():
+    for value in e_a.tolist():
         if value not in seen:
             seen.append(value)
     return seen
+
+
+def _all_levels(ident: Identification) -> list[float]:
+    """The distinct voltages of all the records."""
+    return sorted({v for record in ident.records for v in _levels(record.e_a)})
 
 
 def _relative(value: float, scale: float) -> float:
@@ -72,9 +80,11 @@ def identifiability(ident: Identification) -> list[str]:
     for name in UNKNOWN:
         rel = _relative(std[name], est[name])
         late = _relative(ident.late_std_errors[name], est[name])
-        if est[name] <= 1e-3 * std[name]:
-            lines.append(f"{name} sits at its bound 0: the data do not determine it, only "
-                         f"bound it (standard error {std[name]:.3g} {UNKNOWN_UNITS[name]})")
+        if name in ident.fit.at_bound:
+            lines.append(f"{name} = {est[name]:g} {UNKNOWN_UNITS[name]} sits on its bound "
+                         f"({name} >= 0): the fit pushed it there, the data do not determine "
+                         f"it (standard error as if free {std[name]:.3g} "
+                         f"{UNKNOWN_UNITS[name]})")
             continue
         if rel > 1.0:
             lines.append(f"{name} is not identifiable from these data: standard error "
@@ -87,7 +97,7 @@ def identifiability(ident: Identification) -> list[str]:
                          "without it; it then depends on the known motor and inertia data "
                          "being exact")
     for name in UNKNOWN:
-        if est[name] <= 1e-3 * std[name]:
+        if name in ident.fit.at_bound or est[name] == 0.0:
             continue  # at its bound: relative changes mean nothing
         worst = max(ident.sensitivity, key=lambda k: abs(ident.sensitivity[k][name]))
         change = ident.sensitivity[worst][name]
@@ -95,15 +105,50 @@ def identifiability(ident: Identification) -> list[str]:
             lines.append(f"{name} depends strongly on the known data: {100 * KNOWN_ERROR:g} % "
                          f"more {worst} moves it by {100 * change:+.3g} %")
     c1, f1 = UNKNOWN.index("C1"), UNKNOWN.index("f1")
-    if abs(corr[c1, f1]) > CORRELATED and len(_levels(ident)) < 3:
+    if abs(corr[c1, f1]) > CORRELATED and len(_all_levels(ident)) < 3:
         lines.append("at one constant voltage the data fix mainly f1 + C1 * omega1 (the "
-                     "steady torque balance); a test through several voltages separates C1 "
-                     "from f1 (flexjoint experiment --levels 8 15 22)")
+                     "steady torque balance); a test through several voltages, or records "
+                     "at several voltages fitted together, separates C1 from f1 (flexjoint "
+                     "experiment --levels 8 15 22)")
+    lines += combination(ident)
+    return lines
+
+
+def combination(ident: Identification) -> list[str]:
+    """What several records determine together that none determines alone, one line each.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    list of str
+        Empty for one record.
+    """
+    if len(ident.records) < 2:
+        return []
+    est, std = ident.fit.estimates, ident.fit.std_errors
+    lines = []
+    for name in UNKNOWN:
+        if name in ident.fit.at_bound:
+            continue
+        alone = [_relative(a[name], est[name]) for a in ident.alone_std_errors]
+        together = _relative(std[name], est[name])
+        if together <= POOR and min(alone) > POOR:
+            shares = ", ".join(f"{100 * a:.3g} %" for a in alone)
+            lines.append(f"{name} is determined by the records together (standard error "
+                         f"{100 * together:.3g} %), by none alone ({shares})")
+        elif together < 0.2 * min(alone):
+            lines.append(f"{name}: the records together cut its standard error "
+                         f"{min(alone) / together:.3g}-fold below the best record alone")
     return lines
 
 
 def format_report(ident: Identification, seconds: float | None = None) -> str:
-    """The report as text: data, table of both methods, RMS errors, correlations, statements.
+    """The report as text: data, table of both methods, RMS errors and the verdict,
+    correlations, statements.
 
     Parameters
     ----------
@@ -116,25 +161,34 @@ def format_report(ident: Identification, seconds: float | None = None) -> str:
     -------
     str
     """
-    rec, fit = ident.record, ident.fit
-    levels = ", ".join(f"{v:g}" for v in _levels(ident))
+    fit = ident.fit
     status = "converged" if fit.converged else "DID NOT CONVERGE"
     timing = f", {seconds:.1f} s" if seconds is not None else ""
-    lines = [
-        (f"data: {rec.source}: {len(rec.time)} samples every {rec.step * 1e3:g} ms "
-         f"({rec.time[-1] - rec.time[0]:g} s); e_a levels [V]: {levels}; smoothing: moving "
-         f"average of {ident.smooth}"),
+    lines = []
+    for record in ident.records:
+        levels = ", ".join(f"{v:g}" for v in _levels(record.e_a))
+        lines.append(f"data: {record.source}: {len(record.time)} samples every "
+                     f"{record.step * 1e3:g} ms ({record.time[-1] - record.time[0]:g} s); "
+                     f"e_a levels [V]: {levels}; columns: {', '.join(record.columns)}")
+    lines += [
+        (f"speeds: {ident.speeds}, {SPEEDS[ident.speeds]}; smoothing: moving average of "
+         f"{ident.smooth}; the model's speeds are measured the same way"),
         "",
         *_table(ident),
         "",
-        (f"RMS tracking error: omega1 {fit.rms[0]:.6g} rad/s, omega2 {fit.rms[1]:.6g} rad/s "
-         "(output-error fit)"),
+        *_rms_lines(ident),
         (f"output-error fit: {status} ({fit.message}); {fit.simulations} simulations "
          f"({ident.simulations} with the sensitivity to the known parameters){timing}"),
+        "",
+        *format_verdict(ident),
         "",
         "correlation of the estimates (output-error fit):",
     ]
     lines += _correlation_table(fit.correlation)
+    if ident.alone_std_errors:
+        lines += ["", ("relative standard error of each estimate, each record alone and "
+                       "together [%]:")]
+        lines += _combination_table(ident)
     lines += ["", (f"change of the estimates [%] when a known parameter is "
                    f"{100 * KNOWN_ERROR:g} % higher (linearised refit):")]
     lines += _sensitivity_table(ident.sensitivity)
@@ -142,6 +196,66 @@ def format_report(ident: Identification, seconds: float | None = None) -> str:
     lines += ["", "identifiability:"] + [f"- {s}" for s in statements or
                                          ["every estimate is well determined"]]
     return "\n".join(lines)
+
+
+def _rms_lines(ident: Identification) -> list[str]:
+    """The RMS tracking errors, per record, with the noise level of their residuals."""
+    several = len(ident.records) > 1
+    lines = []
+    for i, record in enumerate(ident.records):
+        rms = ident.fit.rms[i]
+        where = f" {record.source}" if several else ""
+        lines.append(f"RMS tracking error{where}: omega1 {rms[0]:.6g} rad/s, omega2 "
+                     f"{rms[1]:.6g} rad/s (output-error fit)")
+    return lines
+
+
+def format_verdict(ident: Identification) -> list[str]:
+    """The verdict as lines of text: each speed's RMS error against its noise, the verdict,
+    and when the model does not reproduce the data, the likely causes.
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    list of str
+    """
+    verdict = ident.verdict
+    lines = [(f"RMS error against the noise level the residuals show (limit: {LIMIT:g} "
+              "times that level, or the numerical floor for noise-free data):")]
+    for s in verdict.speeds:
+        mark = "ok" if s.reproduced else "NOT REPRODUCED"
+        lines.append(f"  {s.source} {s.speed}: RMS {s.rms:.3g} rad/s, noise {s.noise:.3g} "
+                     f"rad/s, floor {s.floor:.3g} rad/s: {s.ratio:.3g} times, limit "
+                     f"{s.limit:.3g} rad/s: {mark}")
+    if verdict.reproduces:
+        lines.append("verdict: the model reproduces the data (every RMS error within what "
+                     "the noise explains)")
+        return lines
+    worst = max(verdict.speeds, key=lambda s: s.ratio)
+    lines.append(f"verdict: the model does NOT reproduce the data: the RMS error of "
+                 f"{worst.speed} in {worst.source} is {worst.ratio:.3g} times what its noise "
+                 f"explains ({100 * worst.start_share:.0f} % of its square in the first "
+                 f"{EARLY:g} s); the estimates do not describe the plant")
+    lines.append("likely causes, the likeliest first:")
+    lines += [f"- {cause}" for cause in verdict.causes]
+    return lines
+
+
+def _combination_table(ident: Identification) -> list[str]:
+    """Rows: unknowns; columns: each record alone, then together."""
+    est = ident.fit.estimates
+    names = [f"record {i + 1}" for i in range(len(ident.records))] + ["together"]
+    rows = ["      " + "".join(f"{name:>12}" for name in names)]
+    for name in UNKNOWN:
+        values = [a[name] for a in ident.alone_std_errors] + [ident.fit.std_errors[name]]
+        rows.append(f"{name:6}" + "".join(f"{100 * _relative(v, est[name]):12.3g}"
+                                          for v in values))
+    rows += [f"  record {i + 1}: {record.source}" for i, record in enumerate(ident.records)]
+    return rows
 
 
 def _table(ident: Identification) -> list[str]:
@@ -156,9 +270,15 @@ def _table(ident: Identification) -> list[str]:
         late = _relative(ident.late_std_errors[name], est)
         rows.append(f"{name:4}{UNKNOWN_UNITS[name]:>10} {PRIORS[name]:10.4g} "
                     f"{ident.rls.estimates[name]:13.6g} {ident.rls.std_errors[name]:9.2g} "
-                    f"{est:13.6g} {std:10.3g} {100 * _relative(std, est):8.3g}% "
+                    f"{_estimate(est, name in fit.at_bound)} {std:10.3g} "
+                    f"{100 * _relative(std, est):8.3g}% "
                     f"{100 * late:11.3g}%")
     return rows
+
+
+def _estimate(value: float, at_bound: bool) -> str:
+    """An estimate in the table's column, marked when it sits on its bound."""
+    return f"{f'{value:g} (bound)':>13}" if at_bound else f"{value:13.6g}"
 
 
 def _correlation_table(corr: np.ndarray) -> list[str]:
@@ -196,6 +316,23 @@ def parameter_tables(ident: Identification) -> dict[str, dict[str, float]]:
     return {"FlexibleJointPlant": {**known, **ident.fit.estimates}}
 
 
+def parameter_problems(ident: Identification) -> list[str]:
+    """What ``flexjoint build`` would refuse in the parameter file (its own check).
+
+    Parameters
+    ----------
+    ident : Identification
+        The result.
+
+    Returns
+    -------
+    list of str
+        ``flexjoint.fmu.plant.parameters.validate`` on the whole parameter set; empty when
+        the build accepts it.
+    """
+    return validate({**ident.known, **ident.fit.estimates})
+
+
 def write_parameter_file(path: Path, ident: Identification, report: str) -> Path:
     """Write the TOML parameter file (the report as comments above it), atomically.
 
@@ -211,7 +348,15 @@ def write_parameter_file(path: Path, ident: Identification, report: str) -> Path
     Returns
     -------
     Path
+
+    Raises
+    ------
+    ValueError
+        When :func:`parameter_problems` finds a value the build refuses (nothing written).
     """
+    problems = parameter_problems(ident)
+    if problems:
+        raise ValueError("; ".join(problems))
     header = ("Parameters identified by flexjoint identify (output-error fit; the report "
               "follows).\n\n" + report + "\n")
     return write_text_atomically(path, format_toml(parameter_tables(ident), header=header))
@@ -243,17 +388,21 @@ def plot_fit(folder: Path, ident: Identification, overwrite: bool = False) -> li
 def _draw_fit(folder: Path, ident: Identification) -> list[str]:
     from matplotlib.figure import Figure
 
-    rec, model = ident.record, ident.fit.model_speeds
+    several = len(ident.records) > 1
     names = []
     for j, (name, label) in enumerate((("fig4_joint1", "joint I"), ("fig5_joint2", "joint II"))):
         fig = Figure(figsize=(8, 6), layout="constrained")
         top, bottom = fig.subplots(2, 1, sharex=True)
-        top.plot(rec.time, rec.speeds[:, j], label="measured", lw=1.0)
-        top.plot(rec.time, model[:, j], "--", label="model (fit)", lw=1.0)
+        for i, (rec, model) in enumerate(zip(ident.records, ident.fit.model_speeds,
+                                             strict=True)):
+            tag = f" {i + 1}" if several else ""
+            top.plot(rec.time, rec.speeds[:, j], label=f"measured{tag}", lw=1.0)
+            top.plot(rec.time, model[:, j], "--", label=f"model (fit){tag}", lw=1.0)
+            bottom.plot(rec.time, model[:, j] - rec.speeds[:, j], lw=0.8)
+        rms = ", ".join(f"{ident.fit.rms[i][j]:.3g}" for i in range(len(ident.records)))
         top.set_ylabel(f"speed of {label} [rad/s]")
-        top.set_title(f"(a) tracking, {label}; RMS error {ident.fit.rms[j]:.3g} rad/s")
+        top.set_title(f"(a) tracking, {label}; RMS error {rms} rad/s")
         top.legend()
-        bottom.plot(rec.time, model[:, j] - rec.speeds[:, j], lw=0.8)
         bottom.set_ylabel("model - measured [rad/s]")
         bottom.set_xlabel("time [s]")
         bottom.set_title("(b) tracking error")
