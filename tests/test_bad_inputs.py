@@ -250,6 +250,14 @@ CSV_CASES: dict[str, tuple[Callable | None, Callable | None, tuple[str, ...]]] =
                           ("column e_a: the voltage is zero throughout",)),
     "csv-not-at-rest": (lambda c: {**c, "omega2": c["omega2"] + 20.0}, None,
                         ("line 2: column omega2: 20.0 rad/s; the record must start at rest",)),
+    "csv-no-layout": (lambda c: {"time": c["time"], "theta1": c["time"], "omega1": c["omega1"],
+                                 "omega2": c["omega2"]}, None,
+                      (("line 1: missing column(s) e_a (the voltage the record was driven "
+                        "with); columns found: time, theta1, omega1, omega2; needed: time, e_a"),
+                       "(--columns time=T,e_a=U,omega1=W1,omega2=W2 reads other names)")),
+    "csv-several-instances": (lambda c: {"time": c["time"], **{
+        f"{x}.{q}": c[q] for x in ("a", "b") for q in ("e_a", "omega1", "omega2")}}, None,
+        ("line 1: the columns of several instances fit (a, b): name the columns to read",)),
 }
 
 
@@ -260,6 +268,41 @@ def test_bad_identification_record(tmp_path, capsys, case) -> None:
     out = tmp_path / "out.toml"
     err = fails(["identify", str(path), "-o", str(out)], capsys,
                 f"flexjoint identify: error: {path}: ", *needles)
+    assert err.count("\n") == 1
+    assert not out.exists()
+
+
+def _second_record(tmp: Path, period: float) -> Path:
+    columns = good_columns()
+    columns["time"] = np.arange(N) * period
+    path = write_csv(tmp, columns)
+    return path.rename(tmp / "other.csv")
+
+
+# id -> (argv after "identify" from tmp_path, the file the message names, message needles)
+RECORD_OPTION_CASES: dict[str, tuple[Callable[[Path], list[str]], str, tuple[str, ...]]] = {
+    "csv-columns-missing": (lambda tmp: [str(write_csv(tmp, good_columns())), "--columns",
+                                         "omega1=w1"], "data.csv",
+                            (("line 1: no column 'w1' (given for omega1); columns found: "
+                              "time, e_a, omega1, omega2"),)),
+    "csv-columns-one-column-twice": (lambda tmp: [str(write_csv(tmp, good_columns())),
+                                                  "--columns", "omega1=omega2"], "data.csv",
+                                     (("line 1: column 'omega2' would be read for both "
+                                       "omega1 and omega2"),)),
+    "csv-sample-periods-differ": (lambda tmp: [str(_second_record(tmp, 0.01)),
+                                               str(write_csv(tmp, good_columns()))],
+                                  "data.csv", ("sample period 0.005 s, but",
+                                               ("other.csv has 0.01 s: records fitted "
+                                                "together must share"))),
+}
+
+
+@pytest.mark.parametrize("case", list(RECORD_OPTION_CASES))
+def test_bad_identification_record_for_its_options(tmp_path, capsys, case) -> None:
+    argv, name, needles = RECORD_OPTION_CASES[case]
+    out = tmp_path / "out.toml"
+    err = fails(["identify", *argv(tmp_path), "-o", str(out)], capsys,
+                f"flexjoint identify: error: {tmp_path / name}: ", *needles)
     assert err.count("\n") == 1
     assert not out.exists()
 
@@ -340,6 +383,24 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
     "cli-identify-smooth-0": (lambda tmp, fmus: [
         "identify", str(write_csv(tmp, good_columns())), "--smooth", "0",
         "-o", str(tmp / "out.toml")], 2, ("--smooth: 0 must be >= 1",)),
+    "cli-identify-unknown-speeds": (lambda tmp, fmus: [
+        "identify", str(write_csv(tmp, good_columns())), "--speeds", "tacho",
+        "-o", str(tmp / "out.toml")], 2,
+        (("flexjoint identify: error: argument --speeds: invalid choice: 'tacho' (choose from "
+          "'difference', 'instantaneous')"),)),
+    "cli-identify-columns-not-a-pair": (lambda tmp, fmus: [
+        "identify", str(write_csv(tmp, good_columns())), "--columns", "omega1",
+        "-o", str(tmp / "out.toml")], 2,
+        ("flexjoint identify: error: --columns: 'omega1' is not QUANTITY=COLUMN",)),
+    "cli-identify-columns-unknown-quantity": (lambda tmp, fmus: [
+        "identify", str(write_csv(tmp, good_columns())), "--columns", "omega3=w",
+        "-o", str(tmp / "out.toml")], 2,
+        (("flexjoint identify: error: --columns: unknown quantity 'omega3' in the column "
+          "mapping (known: time, e_a, omega1, omega2)"),)),
+    "cli-identify-columns-quantity-twice": (lambda tmp, fmus: [
+        "identify", str(write_csv(tmp, good_columns())), "--columns", "omega1=a,omega1=b",
+        "-o", str(tmp / "out.toml")], 2,
+        ("flexjoint identify: error: --columns: omega1 given twice",)),
     "cli-experiment-too-short": (lambda tmp, fmus: [
         "experiment", "--duration", "0.1", "-o", str(tmp / "out.toml")], 2,
         ("duration 0.1 s at step 0.005 s gives fewer than 100 samples",)),
@@ -819,8 +880,8 @@ def test_bad_fmu_call(extracted, case) -> None:
 
 # --- the table in docs/bad-inputs.md and this file ------------------------------------------
 
-ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, CLI_CASES, CHECK_CASES,
-             BASELINE_FILE_CASES, FMU_CASES)
+ALL_CASES = (SCENARIO_CASES, PARAMETER_CASES, CSV_CASES, RECORD_OPTION_CASES, CLI_CASES,
+             CHECK_CASES, BASELINE_FILE_CASES, FMU_CASES)
 
 
 def table_ids() -> list[str]:
