@@ -430,8 +430,9 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
                                     ("flexjoint run: error: ", "out.toml: File exists")),
     "cli-output-folder-holds-a-users-file": (
         _output_folder_holds_a_users_file, 2,
-        ("flexjoint run: error: ", "bad: the folder holds files flexjoint did not write "
-         "(notes.md); write to a new folder, or allow writing beside them (--overwrite)")),
+        ("flexjoint run: error: ", ("bad: the folder holds files flexjoint did not write "
+                                    "(notes.md); write to a new folder, or allow writing "
+                                    "beside them (--overwrite)"))),
     "cli-sweep-into-a-users-folder": (
         _sweep_into_a_users_folder, 2,
         ("flexjoint sweep: error: ", ": the folder holds files flexjoint did not write (",

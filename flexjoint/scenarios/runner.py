@@ -1,10 +1,10 @@
 """Running a scenario: each run as one master simulation, then its metrics.
 
-This is the scenario layer between a checked :class:`~flexjoint.scenarios.schema.Scenario` and the
-:class:`~flexjoint.cosim.master.Master`: it turns each run into an
+This is the scenario layer between a checked :class:`~flexjoint.scenarios.schema.Scenario`
+and the :class:`~flexjoint.cosim.master.Master`: it turns each run into an
 :class:`~flexjoint.cosim.master.Experiment` (the FMU files, the wiring, the events, and for an
-open-loop run the constant voltage of ``flexjoint.fmu.plant.core.steady_state_voltage``), runs it and
-measures it.  One master serves every run, so each FMU is extracted once.
+open-loop run the constant voltage of ``flexjoint.fmu.plant.core.steady_state_voltage``), runs
+it and measures it.  One master serves every run, so each FMU is extracted once.
 
 For a tuner: :func:`prepare` once, then for each candidate ``run_scenario(scenario, infos,
 master, parameters={"controller.Kp0": ...})`` on one long-lived :class:`Master` (its
