@@ -75,11 +75,6 @@ class Record:
         """Both speeds as one array of shape (n, 2)."""
         return np.column_stack([self.omega1, self.omega2])
 
-    @property
-    def mean_speed1(self) -> float:
-        """The mean of ``|omega1|``, rad/s: where the steady load of joint I is fixed."""
-        return float(np.mean(np.abs(self.omega1)))
-
 
 def read_record(path: str | Path, columns: Mapping[str, str] | None = None) -> Record:
     """Read and check an identification CSV.
