@@ -18,7 +18,6 @@ from flexjoint.errors import UserError
 __all__ = ["add_parser", "scenario_files"]
 
 
-
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``run`` subcommand to the ``flexjoint`` parser's subparsers.
 
