@@ -31,7 +31,8 @@ H = 0.005
 DRIVE = {"FlexibleJointPlant": {"e_a": 22.0},
          "PID": {"omega_ref": 34.9, "omega2": 33.0, "omega1": 34.0},
          "FuzzyPID": {"omega_ref": 34.9, "omega2": 33.0, "omega1": 34.0},
-         "FlexibleJointLoop": {"omega_ref": 34.9}}
+         "FlexibleJointLoop": {"omega_ref": 34.9},
+         "EncoderSpeed": {"theta": 3.0}}
 
 
 @dataclass(frozen=True)

@@ -92,8 +92,8 @@ class FmuSpec:
     model_name : str
         The FMU's model name and identifier.
     packages : tuple of str
-        Core packages of :mod:`flexjoint.fmu` (``plant``, ``controller``, ``loop``) bundled
-        into the FMU beside the FMI shell.
+        Core packages of :mod:`flexjoint.fmu` (``plant``, ``controller``, ``loop``,
+        ``encoder``) bundled into the FMU beside the FMI shell.
     slave : str
         ``package.module`` of the slave class inside the bundle.
     variables : tuple of VariableRow
@@ -185,6 +185,14 @@ def _loop_spec() -> FmuSpec:
                    parts=(plant.MODEL_NAME, "FuzzyPID"))
 
 
+def _encoder_spec() -> FmuSpec:
+    from flexjoint.fmu.encoder import core, variables
+
+    return FmuSpec(variables.MODEL_NAME, ("encoder",), "encoder.fmu_slave", variables.VARIABLES,
+                   variables.DEFAULTS, core.validate, description=variables.DESCRIPTION,
+                   equations=("encoder/core.py",))
+
+
 def _validate_loop(values: dict[str, float]) -> list[str]:
     """The loop FMU's own checks (:func:`flexjoint.fmu.loop.variables.check_loop`)."""
     from flexjoint.fmu.controller.fuzzy_pid import validate_fuzzy_pid_parameters
@@ -199,6 +207,7 @@ SPEC_FACTORIES: dict[str, Callable[[], FmuSpec]] = {
     "FuzzyPID": _fuzzy_pid_spec,
     "PID": _pid_spec,
     "FlexibleJointLoop": _loop_spec,
+    "EncoderSpeed": _encoder_spec,
 }
 """Every FMU that ``flexjoint build`` makes, by model name."""
 

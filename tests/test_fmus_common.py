@@ -18,6 +18,7 @@ DRIVE = {
     "PID": {"omega_ref": 34.906585, "omega2": 33.0, "omega1": 34.0},
     "FuzzyPID": {"omega_ref": 34.906585, "omega2": 33.0, "omega1": 34.0},
     "FlexibleJointLoop": {"omega_ref": 34.906585, "tau_d2": -1e-3},
+    "EncoderSpeed": {"theta": 3.0},
 }
 
 

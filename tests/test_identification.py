@@ -19,7 +19,7 @@ import pytest
 from flexjoint.fmu.plant.parameters import DEFAULTS, validate
 
 from flexjoint.cli.main import main
-from flexjoint.identification.encoders import moving_average, speeds_from_angles
+from flexjoint.fmu.encoder.core import difference_speeds, estimates
 from flexjoint.identification.fit import identify
 from flexjoint.identification.model import UNKNOWN, load_known_parameters
 from flexjoint.identification.records import read_record
@@ -154,7 +154,7 @@ def test_the_loop_closes(folder, fmu_dir, single_level, capsys):
                        (fmu_dir / "FlexibleJointPlant.fmu", None)):
         states = run_plant_fmu(fmu, record.e_a, record.step)
         angles = np.column_stack([states["theta1"], states["theta2"]])
-        model = moving_average(speeds_from_angles(angles, record.step), 4)
+        model = estimates(difference_speeds(angles, record.step), 4)
         rms = np.sqrt(np.mean((model - record.speeds)[1:] ** 2, axis=0))
         if bound is not None:
             assert np.all(rms <= np.array(reported) * bound + 1e-12), (rms, reported)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from flexjoint.fmu.plant.parameters import DEFAULTS
 
-from flexjoint.identification.encoders import moving_average, speeds_from_angles
+from flexjoint.fmu.encoder.core import difference_speeds, estimates, moving_mean
 from flexjoint.identification.model import UNKNOWN, known_parameters, simulate_states
 from flexjoint.identification.records import record_from_arrays
 from flexjoint.identification.rig_test import RigTest, voltage_profile
@@ -34,10 +34,9 @@ def record_for(levels: tuple[float, ...], smooth: int, speeds: str = "difference
     e_a = voltage_profile(spec)
     states = simulate_states(TRUTH, e_a, spec.step)
     if speeds == "difference":
-        raw = speeds_from_angles(states[:, 0::2], spec.step)
+        measured = estimates(difference_speeds(states[:, 0::2], spec.step), smooth)
     else:
-        raw = states[:, 1::2]
-    measured = moving_average(raw, smooth)
+        measured = moving_mean(states[:, 1::2], smooth)
     return record_from_arrays("core", np.arange(len(e_a)) * spec.step, e_a, measured[:, 0],
                               measured[:, 1])
 

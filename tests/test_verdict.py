@@ -3,12 +3,10 @@ the verdict on speeds the model does or does not measure as the data were measur
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from flexjoint.identification.encoders import encoder_counts, moving_average, speeds_from_angles
+from flexjoint.fmu.encoder.core import difference_speeds, estimates, moving_mean, speed_estimates
 from flexjoint.identification.model import simulate_speeds
 from flexjoint.identification.records import record_from_arrays
 from flexjoint.identification.rig_test import RigTest, voltage_profile
@@ -25,19 +23,18 @@ def test_white_noise_level_is_its_standard_deviation():
 
 def test_smoothed_white_noise_level_is_that_of_the_smoothed_noise():
     """A moving average of 4 divides white noise's standard deviation by 2."""
-    noise = moving_average(RNG.normal(0.0, 0.01, N), 4)
+    noise = moving_mean(RNG.normal(0.0, 0.01, N), 4)
     assert noise_level(noise, 4) == pytest.approx(0.005, rel=0.1)
 
 
 def test_encoder_rounding_level_is_the_rms_of_the_rounding_error():
     """Count differences of a ramp through an encoder, smoothed: the level the residual
     shows is the RMS of its rounding error (one count difference over 4 samples)."""
-    step, count = 0.005, 2 * math.pi / 4000
+    step = 0.005
     t = np.arange(N) * step
     angle = 47.0 * t + 0.3 * np.sin(9.7 * t)
-    exact = moving_average(speeds_from_angles(angle, step), 4)
-    rounded = moving_average(speeds_from_angles(encoder_counts(angle, offset=0.37) * count,
-                                                step), 4)
+    exact = estimates(difference_speeds(angle, step), 4)
+    rounded = speed_estimates(angle, 4000, 1.0, 4, 0.37, step)
     error = (rounded - exact)[8:]
     assert noise_level(error, 4) == pytest.approx(np.sqrt(np.mean(error**2)), rel=0.15)
 

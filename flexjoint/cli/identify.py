@@ -20,7 +20,7 @@ from typing import Any
 from flexjoint.atomic import check_output_folder
 from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.errors import UserError
-from flexjoint.identification.encoders import COUNTS_PER_REV
+from flexjoint.fmu.encoder.core import COUNTS_PER_REV
 from flexjoint.identification.model import SPEEDS, load_known_parameters
 from flexjoint.progress import Progress
 

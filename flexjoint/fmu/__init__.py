@@ -6,6 +6,8 @@
 ``flexjoint.fmu.controller``   Table 1 and eqs. (15)-(22): fuzzy engine and PID
                                (repository folder ``controller_src/``)
 ``flexjoint.fmu.loop``         the closed loop of both cores, and the loop FMU's slave
+``flexjoint.fmu.encoder``      an incremental encoder read as a speed sensor (counts, count
+                               differences, a moving mean), and the encoder FMU's slave
 =============================  ==========================================================
 
 The cores import each other relatively (``..plant``) and import nothing of ``flexjoint``

@@ -10,7 +10,9 @@ stick-slip friction, exact zero-order hold), never by a copy of its equations, a
 measured as the record's speeds were (:data:`SPEEDS`): ``"difference"``, as the rig measures,
 the angle difference over each sample period; ``"instantaneous"``, as a tachometer or a
 simulator reports, the speed at the sample instant.  Either then goes through the causal
-moving average of :mod:`flexjoint.identification.encoders`.
+moving mean of the ``EncoderSpeed`` FMU's model (:mod:`flexjoint.fmu.encoder.core`): the mean
+of the last ``smooth`` speeds, of fewer while fewer exist; a difference speed exists from the
+second sample on (the first row is 0), an instantaneous one from the first.
 """
 
 from __future__ import annotations
@@ -21,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from flexjoint.errors import UserError
+from flexjoint.fmu.encoder.core import difference_speeds, estimates, moving_mean
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 from flexjoint.fmu.plant.parameters import DEFAULTS
 from flexjoint.fmu.plant.variables import MODEL_NAME
-from flexjoint.identification.encoders import moving_average, speeds_from_angles
 
 __all__ = ["PRIORS", "SPEEDS", "UNKNOWN", "UNKNOWN_UNITS", "check_speeds", "known_parameters",
            "load_known_parameters", "simulate_angles", "simulate_speeds", "simulate_states"]
@@ -147,7 +149,7 @@ def simulate_speeds(params: Mapping[str, float], e_a: np.ndarray, step: float,
     step : float
         Sample period, s.
     smooth : int
-        Order of the causal moving average applied to the speeds (1: none).
+        Order of the causal moving mean applied to the speeds (1: none).
     speeds : str
         What a speed is (:data:`SPEEDS`): ``"difference"``, the angle change over the
         sample period, or ``"instantaneous"``.
@@ -160,10 +162,8 @@ def simulate_speeds(params: Mapping[str, float], e_a: np.ndarray, step: float,
     """
     states = simulate_states(params, e_a, step)
     if check_speeds(speeds) == "instantaneous":
-        raw = states[:, 1::2]
-    else:
-        raw = speeds_from_angles(states[:, 0::2], step)
-    return moving_average(raw, smooth)
+        return moving_mean(states[:, 1::2], smooth)
+    return estimates(difference_speeds(states[:, 0::2], step), smooth)
 
 
 def load_known_parameters(path: Path | None) -> dict[str, float]:

@@ -2,9 +2,11 @@
 
 The paper's test (section 3) holds 22 V on the motor for 10 s from rest and records the
 speeds of both joints every 5 ms through two encoders, smoothed with order 4.  Here the
-plant FMU plays the rig (through fmpy), and :mod:`flexjoint.identification.encoders` plays the
-encoders. Beyond the paper, the voltage may step through several levels (``levels``), which is what
-makes the viscous friction ``C1`` separable from the Coulomb friction ``f1``.
+plant FMU plays the rig (through fmpy), and the encoder model of the ``EncoderSpeed`` FMU
+(:mod:`flexjoint.fmu.encoder.core`) plays the encoders: the record's speeds are what two
+``EncoderSpeed`` FMUs give on the same plant run.  Beyond the paper, the voltage may step
+through several levels (``levels``), which is what makes the viscous friction ``C1`` separable
+from the Coulomb friction ``f1``.
 
 The result is the identification record (the CSV ``time, e_a, omega1, omega2``).
 Row 0 is the start, at rest; ``e_a`` in row k is the voltage held over the sample period
@@ -25,15 +27,17 @@ from fmpy.fmi1 import FMICallException
 from flexjoint.atomic import write_atomically
 from flexjoint.cosim.fmi_host import ExtractedFmu
 from flexjoint.errors import MAX_STEPS, UserError
-from flexjoint.fmu.plant.parameters import DEFAULTS
-from flexjoint.identification.encoders import (
+from flexjoint.fmu.encoder.core import (
     COUNTS_PER_REV,
+    count_speeds,
+    difference_speeds,
     encoder_counts,
-    moving_average,
-    speeds_from_angles,
+    estimates,
+    per_count,
 )
+from flexjoint.fmu.plant.parameters import DEFAULTS
 
-__all__ = ["COLUMNS", "RigTest", "measure", "run_plant_fmu", "run_rig_test",
+__all__ = ["COLUMNS", "RigTest", "encoder_offsets", "measure", "run_plant_fmu", "run_rig_test",
            "voltage_profile", "write_record"]
 
 COLUMNS = ("time", "e_a", "omega1", "omega2")
@@ -189,6 +193,12 @@ def measure(theta1: np.ndarray, theta2: np.ndarray, spec: RigTest,
             i_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Speeds of joints I and II as the encoders and the smoothing report them.
 
+    Each encoder is the ``EncoderSpeed`` FMU's model (:mod:`flexjoint.fmu.encoder.core`):
+    encoder I counts the motor shaft (``gear_ratio = i_m``), encoder II joint II, both with
+    ``spec.counts_per_rev`` and a zero offset drawn from ``spec.seed``; noise, when asked
+    for, is added to each count-difference speed before the moving mean.  Without noise, the
+    result is what two ``EncoderSpeed`` FMUs with these parameters output on these angles.
+
     Parameters
     ----------
     theta1, theta2 : ndarray
@@ -201,20 +211,38 @@ def measure(theta1: np.ndarray, theta2: np.ndarray, spec: RigTest,
     Returns
     -------
     (ndarray, ndarray)
-        ``omega1``, ``omega2`` in rad/s (joint I's speed on the joint side).
+        ``omega1``, ``omega2`` in rad/s (joint I's speed on the joint side; row 0: 0).
     """
     rng = np.random.default_rng(spec.seed)
     offsets = rng.random(2)
-    motor, joint2 = i_m * np.asarray(theta1), np.asarray(theta2)
-    if spec.quantize:
-        per_count = 2.0 * math.pi / spec.counts_per_rev
-        motor = encoder_counts(motor, spec.counts_per_rev, offsets[0]) * per_count
-        joint2 = encoder_counts(joint2, spec.counts_per_rev, offsets[1]) * per_count
-    speeds = [speeds_from_angles(motor, spec.step) / i_m, speeds_from_angles(joint2, spec.step)]
-    if spec.noise > 0:
-        for speed in speeds:
-            speed[1:] += rng.normal(0.0, spec.noise, len(speed) - 1)
-    return moving_average(speeds[0], spec.smooth), moving_average(speeds[1], spec.smooth)
+    measured = []
+    for angle, gear, offset in ((theta1, i_m, offsets[0]), (theta2, 1.0, offsets[1])):
+        if spec.quantize:
+            counts = encoder_counts(angle, spec.counts_per_rev, gear, offset)
+            speeds = count_speeds(counts, per_count(spec.counts_per_rev, gear), spec.step)
+        else:
+            speeds = difference_speeds(angle, spec.step)
+        if spec.noise > 0:
+            speeds = speeds + rng.normal(0.0, spec.noise, len(speeds))
+        measured.append(estimates(speeds, spec.smooth))
+    return measured[0], measured[1]
+
+
+def encoder_offsets(seed: int) -> tuple[float, float]:
+    """The zero offsets, in counts, that :func:`measure` gives encoders I and II for ``seed``.
+
+    Parameters
+    ----------
+    seed : int
+        :attr:`RigTest.seed`.
+
+    Returns
+    -------
+    (float, float)
+        The ``offset`` parameters of the two ``EncoderSpeed`` FMUs that reproduce the record.
+    """
+    first, second = np.random.default_rng(seed).random(2).tolist()
+    return first, second
 
 
 def run_rig_test(fmu_path: Path, spec: RigTest) -> np.ndarray:

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexjoint.fmu.encoder.core import moving_mean
 from flexjoint.fmu.plant.core import build_model
-from flexjoint.identification.encoders import moving_average
 from flexjoint.identification.model import PRIORS, UNKNOWN
 from flexjoint.identification.records import Record
 
@@ -111,12 +111,12 @@ def regression_form(record: Record, known: Mapping[str, float], smooth: int,
     """
     a0, slopes, b = _structure(known)
     step, measured = record.step, record.speeds
-    angles_smoothed = step * np.cumsum(measured, axis=0)  # = moving average of the angles
+    angles_smoothed = step * np.cumsum(_zero_history(measured, smooth, speeds), axis=0)
     if speeds == "instantaneous":  # trapezoidal rule: the angle at the sample instant
         angles = angles_smoothed - 0.5 * step * measured
     else:  # the mean angle over the sample period, which the mean speed belongs to
         angles = 0.5 * (angles_smoothed + np.vstack([np.zeros((1, 2)), angles_smoothed[:-1]]))
-    voltage = moving_average(record.e_a, smooth)
+    voltage = moving_mean(record.e_a, smooth)
     current = -(a0[4, 1] * measured[:, 0] + b[4, 0] * voltage) / a0[4, 4]  # eq. (4), di/dt = 0
     x = np.column_stack([angles[:, 0], measured[:, 0], angles[:, 1], measured[:, 1], current])
     rate = np.zeros_like(measured)
@@ -131,6 +131,19 @@ def regression_form(record: Record, known: Mapping[str, float], smooth: int,
         h[:, r, 3] = -sign[:, 0] * b[row, 2]
         h[:, r, 4] = -sign[:, 1] * b[row, 3]
     return Regression(z, h, index)
+
+
+def _zero_history(measured: np.ndarray, smooth: int, speeds: str) -> np.ndarray:
+    """The smoothed speeds as sums over ``smooth`` samples with zeros before the record.
+
+    The moving mean divides the first rows by the samples they have (a difference speed
+    exists from row 1, an instantaneous one from row 0); over zeros before the start
+    instead, the running sum of the smoothed speeds times the step is the moving average of
+    the angles from rest, which the regression needs.  From row ``smooth`` on the two agree.
+    """
+    have = np.arange(len(measured)) + (1 if speeds == "instantaneous" else 0)
+    share = np.minimum(have, smooth) / smooth
+    return measured * share[:, None]
 
 
 def _usable_rows(record: Record, smooth: int) -> np.ndarray:

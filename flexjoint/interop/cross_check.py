@@ -83,6 +83,9 @@ CASES: dict[str, CrossCheckCase] = {
     "FlexibleJointLoop": CrossCheckCase(
         3.0, {"omega_ref": [(0.0, REF)], "tau_d2": [(0.0, 0.0), (1.5, -1e-3)]},
         (*_STATES, "e_a", "Kp", "Ki", "Kd")),
+    "EncoderSpeed": CrossCheckCase(
+        1.0, {"theta": [(0.0, 0.0), (0.2, 0.01), (0.4, 0.5), (0.6, 2.0), (0.8, 1.7)]},
+        ("omega",)),
 }
 """The cross-check experiment of each model of ``flexjoint build``."""
 
