@@ -7,13 +7,18 @@ parameter bindings, and the default experiment with the fixed step as the OSP an
 that libcosim reads (``osp:FixedStepAlgorithm baseStepSize``, namespace
 :data:`OSP_NAMESPACE`).  It knows FMI and SSP, not physics or scenarios.
 
-SSP 1.0 has no signal sources and no time events, so an experiment with noise or a step
-event cannot be exported: :func:`export_problems` says so and :func:`export_ssp` refuses.
-libcosim's fixed-step master is Jacobi: the exported system runs like ``--ordering jacobi``.
+SSP 1.0 has no signal sources and no time events.  An experiment with noise cannot be
+exported: :func:`export_problems` says so and :func:`export_ssp` refuses.  Step events go
+beside the archive, into a libcosim scenario file (``<archive>.events.json``: JSON of
+``description``, ``defaults``, ``events`` of ``time``, ``model``, ``variable``, ``action``
+``override`` and ``value``, and ``end``), which libcosim's scenario manager runs with the
+archive (``CosimExecution.load_scenario``).  libcosim's fixed-step master is Jacobi: the
+exported system runs like ``--ordering jacobi``.
 """
 
 from __future__ import annotations
 
+import json
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -23,13 +28,14 @@ from fmpy import read_model_description
 
 from flexjoint.atomic import write_atomically
 from flexjoint.build import FMU_DIR
+from flexjoint.cosim.events import first_step_at
 from flexjoint.cosim.master import Experiment
 from flexjoint.cosim.names import split_name, values_of
 from flexjoint.errors import UserError
 from flexjoint.scenarios.schema import Run, Scenario
 
-__all__ = ["NAMESPACES", "OSP_NAMESPACE", "export_problems", "export_scenario", "export_ssp",
-           "pick_run", "system_structure"]
+__all__ = ["NAMESPACES", "OSP_NAMESPACE", "events_path", "export_problems", "export_scenario",
+           "export_ssp", "libcosim_events", "pick_run", "system_structure"]
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 NAMESPACES = {
@@ -69,18 +75,66 @@ def export_problems(experiment: Experiment) -> list[str]:
     Returns
     -------
     list of str
-        One line per noise source or step event.
+        One line per noise source (step events go into :func:`libcosim_events`).
     """
-    problems = [f"noise on {n.variable} from {n.start} s cannot be exported: SSP 1.0 has no "
-                "signal sources (remove the noise event to export the rest)"
-                for n in experiment.noises]
-    problems += [f"the step of {s.variable} to {s.value} at {s.time} s cannot be exported: "
-                 "SSP 1.0 has no time events" for s in experiment.steps]
-    return problems
+    return [f"noise on {n.variable} from {n.start} s cannot be exported: SSP 1.0 has no "
+            "signal sources (remove the noise event to export the rest)"
+            for n in experiment.noises]
+
+
+def events_path(target: Path) -> Path:
+    """Where the step events of the archive ``target`` go: ``X.ssp`` -> ``X.events.json``.
+
+    Parameters
+    ----------
+    target : Path
+        The archive.
+
+    Returns
+    -------
+    Path
+    """
+    target = Path(target)
+    return target.with_name(f"{target.stem}.events.json")
+
+
+def libcosim_events(experiment: Experiment, name: str = "system") -> dict[str, object] | None:
+    """The experiment's step events as a libcosim scenario (None when it has none).
+
+    Each step becomes an ``override`` of its input from the communication point at which
+    the master applies it (the first at or after the step's time), to the step's value.
+
+    Parameters
+    ----------
+    experiment : Experiment
+        The experiment.
+    name : str
+        Named in the scenario's description.
+
+    Returns
+    -------
+    dict or None
+        The JSON document libcosim's ``load_scenario`` reads.
+    """
+    if not experiment.steps:
+        return None
+    e = experiment
+    events = []
+    for step in sorted(e.steps, key=lambda event: event.time):
+        instance, variable = split_name(step.variable)
+        at = e.start_time + first_step_at(step.time, e.start_time, e.step_size) * e.step_size
+        events.append({"time": at - e.start_time, "model": instance, "variable": variable,
+                       "action": "override", "value": float(step.value)})
+    return {"description": f"the step events of {name}", "defaults": {"action": "override"},
+            "events": events, "end": e.stop_time - e.start_time}
 
 
 def export_ssp(experiment: Experiment, target: Path, name: str = "system") -> Path:
-    """Write the experiment as an SSP 1.0 archive; return its path.
+    """Write the experiment as an SSP 1.0 archive, its step events beside it; return its path.
+
+    With step events, :func:`events_path` of ``target`` receives them as a libcosim
+    scenario (:func:`libcosim_events`); the archive is written first, and removed again if
+    that file cannot be.
 
     Parameters
     ----------
@@ -101,13 +155,23 @@ def export_ssp(experiment: Experiment, target: Path, name: str = "system") -> Pa
         raise ValueError("; ".join(problems))
     sources = _resource_names(experiment.instances)
     ssd = system_structure(experiment, sources, name)
+    events = libcosim_events(experiment, name)
+
     def write(partial: Path) -> None:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(SSD_NAME, ssd)
             for path, resource in sources.items():
                 archive.write(path, resource)
 
-    return write_atomically(target, write)
+    archive = write_atomically(target, write)
+    if events is not None:
+        text = json.dumps(events, indent=1) + "\n"
+        try:
+            write_atomically(events_path(target), lambda partial: partial.write_text(text))
+        except BaseException:
+            Path(archive).unlink(missing_ok=True)
+            raise
+    return archive
 
 
 def system_structure(experiment: Experiment, sources: Mapping[Path, str],
@@ -246,7 +310,8 @@ def export_scenario(path: Path, run_name: str | None = None, output: Path | None
 
     The run is turned into the master's experiment
     (:func:`flexjoint.scenarios.runner.experiment_for`), so the archive holds exactly the FMUs,
-    wiring, parameter values and held inputs that ``flexjoint run`` uses.
+    wiring, parameter values and held inputs that ``flexjoint run`` uses; its step events go
+    into the libcosim scenario file beside it (:func:`events_path`).
 
     Parameters
     ----------
@@ -266,7 +331,7 @@ def export_scenario(path: Path, run_name: str | None = None, output: Path | None
     Raises
     ------
     UserError
-        A bad scenario, an unknown run, or a run that SSP 1.0 cannot express.
+        A bad scenario, an unknown run, or a run that SSP 1.0 cannot express (noise).
     """
     from flexjoint.scenarios.runner import experiment_for, prepare
 
