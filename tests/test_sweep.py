@@ -96,6 +96,48 @@ def test_latin_hypercube_puts_one_sample_in_every_stratum() -> None:
     assert not np.array_equal(table, sample_table(variations, [4.0, 99.0], 50, seed=8))
 
 
+def test_a_list_of_values_is_drawn_in_equal_shares() -> None:
+    """``abs:V1,V2,...`` draws only those values (SI), a list of factors scales the nominal
+    value; a Latin hypercube of as many samples as values draws each once."""
+    smoothing = parse_vary("enc2.smoothing=abs:1, 2,4,8")
+    assert smoothing == Variation.listed("enc2.smoothing", [1, 2, 4, 8], relative=False)
+    assert (smoothing.low, smoothing.high, smoothing.text()) == (1.0, 8.0,
+                                                                 "enc2.smoothing=abs:1,2,4,8")
+    assert parse_vary("enc2.smoothing=abs:4").values == (4.0,)
+    counts = parse_vary("enc2.counts_per_rev=0.25,1,4")  # factors of the nominal 4000
+    table = sample_table([smoothing, counts], [4.0, 4000.0], 12, seed=5)
+    assert sorted(table[:, 0].tolist()) == [1.0] * 3 + [2.0] * 3 + [4.0] * 3 + [8.0] * 3
+    assert sorted(set(table[:, 1].tolist())) == [1000.0, 4000.0, 16000.0]
+    once = sample_table([smoothing], [4.0], 4, seed=9, method="lhs")
+    assert sorted(once[:, 0].tolist()) == [1.0, 2.0, 4.0, 8.0]
+    mc = sample_table([smoothing], [4.0], 400, seed=9, method="mc")
+    assert set(mc[:, 0].tolist()) == {1.0, 2.0, 4.0, 8.0}
+    for text, words in (("plant.K=0,1", "factors of the nominal plant.K must be positive"),
+                        ("plant.K=abs:1,", "expected INSTANCE.VARIABLE=LOW:HIGH")):
+        with pytest.raises(UserError, match=words):
+            parse_vary(text)
+
+
+def test_a_sweep_varies_the_encoders_whole_numbers_as_lists(fmu_dir: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture) -> None:
+    """The rig's smoothing and counts per revolution, Reals that must hold whole numbers,
+    varied by lists: every sample runs and records the values drawn."""
+    path = short_scenario(tmp_path, "fig10_rig.toml")
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--vary", "enc2.smoothing=abs:1,8", "--vary",
+                 "enc2.counts_per_rev=abs:1000,16000", "--samples", "2", "--in-process",
+                 "-o", str(out), "--fmu-dir", str(fmu_dir)]) == 0
+    capsys.readouterr()
+    with (out / "samples.csv").open() as stream:
+        rows = list(csv.DictReader(stream))
+    assert sorted(float(r["enc2.smoothing"]) for r in rows) == [1.0, 8.0]
+    assert sorted(float(r["enc2.counts_per_rev"]) for r in rows) == [1000.0, 16000.0]
+    assert all(r["fuzzy_pid.overshoot_pct"] for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["vary"]["enc2.smoothing"]["values"] == [1.0, 8.0]
+    assert summary["failed_samples"] == []
+
+
 def test_monte_carlo_is_uniform_within_the_range() -> None:
     table = sample_table([Variation("a.x", 0.7, 1.3)], [2.0], 4000, seed=1, method="mc")
     assert table.min() >= 1.4 and table.max() <= 2.6

@@ -15,11 +15,14 @@ __all__ = ["parse_spec", "parse_vary"]
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _VARY = re.compile(rf"^\s*([A-Za-z_][\w]*\.[\w.\[\]]+)\s*=\s*(abs:)?({_NUMBER}):({_NUMBER})\s*$")
+_VALUES = re.compile(
+    rf"^\s*([A-Za-z_][\w]*\.[\w.\[\]]+)\s*=\s*(abs:)?({_NUMBER}(?:\s*,\s*{_NUMBER})*)\s*$")
 _SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*(\S+)\s*$")
 
 
 def parse_vary(text: str) -> Variation:
-    """Read ``--vary NAME=LOW:HIGH`` (factors) or ``NAME=abs:LOW:HIGH`` (SI values).
+    """Read ``--vary NAME=LOW:HIGH`` (factors) or ``NAME=abs:LOW:HIGH`` (SI values), or a list
+    of values instead of the range (``NAME=abs:1,2,4``: only these are drawn).
 
     Raises
     ------
@@ -27,12 +30,17 @@ def parse_vary(text: str) -> Variation:
         A malformed range, ``LOW > HIGH``, or a factor that is not positive.
     """
     match = _VARY.match(text)
-    if not match:
+    listed = None if match else _VALUES.match(text)
+    if not match and not listed:
         raise UserError(f"--vary {text}: expected INSTANCE.VARIABLE=LOW:HIGH (factors of the "
-                        "nominal value) or INSTANCE.VARIABLE=abs:LOW:HIGH (SI values), "
-                        "e.g. plant.K=0.7:1.3")
-    name, absolute, low, high = match.group(1), match.group(2), *map(float, match.group(3, 4))
+                        "nominal value), INSTANCE.VARIABLE=abs:LOW:HIGH (SI values) or a list "
+                        "of values, INSTANCE.VARIABLE=abs:V1,V2,..., e.g. plant.K=0.7:1.3")
     try:
+        if listed:
+            values = [float(v) for v in listed.group(3).split(",")]
+            return Variation.listed(listed.group(1), values, relative=not listed.group(2))
+        name, absolute, low, high = match.group(1), match.group(2), *map(float,
+                                                                       match.group(3, 4))
         return Variation(name, low, high, relative=not absolute)
     except UserError as exc:
         raise UserError(f"--vary {exc}") from None

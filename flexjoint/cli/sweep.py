@@ -32,8 +32,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="the scenario file (TOML) whose runs every sample runs")
     parser.add_argument("--vary", action="append", required=True, metavar="NAME=LOW:HIGH",
                         help="a parameter range: factors of the nominal value "
-                             "(plant.K=0.7:1.3) or SI values (plant.K=abs:0.05:0.09); "
-                             "repeat for more parameters")
+                             "(plant.K=0.7:1.3) or SI values (plant.K=abs:0.05:0.09), or a "
+                             "list of values drawn in equal shares (enc2.smoothing=abs:1,2,4,8: "
+                             "for a parameter that must hold a whole number); repeat for more "
+                             "parameters")
     parser.add_argument("--samples", type=int, default=100, help="samples (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the sampler (default 1)")
     parser.add_argument("--method", choices=METHODS, default="lhs",

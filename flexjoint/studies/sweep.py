@@ -11,7 +11,10 @@ same whatever executes the samples (:mod:`flexjoint.studies.executors`) and in w
 
 A range is a factor of the nominal value (``plant.K=0.7:1.3``: 70 % to 130 % of the value
 the run gives ``plant.K``, or the FMU's start value), or absolute in SI with ``abs:``
-(``plant.K=abs:0.05:0.09``).
+(``plant.K=abs:0.05:0.09``).  A list of values instead of a range
+(``enc2.smoothing=abs:1,2,4,8``) draws only those, in equal shares (a Latin hypercube of as
+many samples as values draws each once): the way to vary a parameter that must hold a whole
+number.
 """
 
 from __future__ import annotations
@@ -52,15 +55,47 @@ class Variation:
     """One varied parameter: ``instance.variable`` uniform within ``[low, high]``.
 
     ``relative``: the bounds are factors of the nominal value; otherwise SI values.
+    ``values``: when given, the only values drawn, each in an equal share of the samples
+    (``low`` and ``high`` are then their least and greatest; see :meth:`listed`).
     """
 
     name: str
     low: float
     high: float
     relative: bool = True
+    values: tuple[float, ...] = ()
+
+    @classmethod
+    def listed(cls, name: str, values: Sequence[float], relative: bool = True) -> Variation:
+        """The variation that draws only ``values`` (factors, or SI values when not relative).
+
+        Parameters
+        ----------
+        name : str
+            ``instance.variable``.
+        values : sequence of float
+            The values, in the order given (at least one).
+        relative : bool
+            Factors of the nominal value (True) or SI values.
+
+        Returns
+        -------
+        Variation
+        """
+        values = tuple(float(v) for v in values)
+        if not values:
+            raise UserError(f"{name}: give at least one value")
+        finite = [v for v in values if math.isfinite(v)]
+        return cls(name, min(finite, default=math.nan), max(finite, default=math.nan),
+                   relative, values)
 
     def __post_init__(self) -> None:
         """Refuse a range that runs downwards, or factors that are not positive."""
+        if self.values and not all(math.isfinite(v) for v in self.values):
+            raise UserError(f"{self.text()}: the values of {self.name} must be finite")
+        if self.values and (self.low, self.high) != (min(self.values), max(self.values)):
+            raise UserError(f"{self.text()}: low and high of {self.name} must be the least and "
+                            "the greatest of its values")
         if not (math.isfinite(self.low) and math.isfinite(self.high)):
             raise UserError(f"{self.text()}: the ends of the range of {self.name} must be "
                             "finite")
@@ -72,8 +107,11 @@ class Variation:
                             "positive (give an absolute range for values that cross zero)")
 
     def text(self) -> str:
-        """The range as text: ``plant.K=0.7:1.3`` (factors) or ``plant.K=abs:0.05:0.09`` (SI)."""
+        """The range as text: ``plant.K=0.7:1.3`` (factors), ``plant.K=abs:0.05:0.09`` (SI) or
+        the values, ``enc2.smoothing=abs:1,2,4``."""
         prefix = "" if self.relative else "abs:"
+        if self.values:
+            return f"{self.name}={prefix}{','.join(f'{v:g}' for v in self.values)}"
         return f"{self.name}={prefix}{self.low:g}:{self.high:g}"
 
 
@@ -166,7 +204,13 @@ def sample_table(variations: Sequence[Variation], nominals: Sequence[float], cou
     scale = np.array([nominal if v.relative else 1.0 for v, nominal in zip(variations, nominals)])
     low = np.array([v.low for v in variations]) * scale
     high = np.array([v.high for v in variations]) * scale
-    return low + unit * (high - low)
+    table = low + unit * (high - low)
+    for column, variation in enumerate(variations):
+        if variation.values:  # equal shares of [0, 1) pick the values
+            choices = np.array(variation.values) * scale[column]
+            share = np.floor(unit[:, column] * len(choices)).astype(int)
+            table[:, column] = choices[np.minimum(share, len(choices) - 1)]
+    return table
 
 
 @dataclass(frozen=True)
@@ -339,7 +383,8 @@ def summarize(plan: SweepPlan, results: Sequence[SampleResult], specs: Sequence[
         "scenario": plan.scenario.name, "samples": len(results), "method": method,
         "seed": seed,
         "vary": {v.name: {"low": v.low, "high": v.high, "relative": v.relative,
-                          "nominal": nominal, "range_si": [lo, hi]}
+                          "nominal": nominal, "range_si": [lo, hi],
+                          **({"values": list(v.values)} if v.values else {})}
                  for v, nominal, lo, hi in zip(variations, nominals, plan.values.min(0),
                                                plan.values.max(0))},
         "specs": [s.text() for s in specs],
