@@ -98,6 +98,12 @@ SCENARIO_CASES: dict[str, tuple[str, str | None, tuple[str, ...]]] = {
                                         ("parameters.plant.K: 'stiff' is not a number",)),
     "scenario-parameter-impossible": (*with_parameter("plant.J2 = -1.0"),
                                       ("parameters.plant.J2: J2 = -1.0 must be > 0",)),
+    "scenario-encoder-parameter-not-whole": (
+        'plant = "FlexibleJointPlant"\n\n[inputs]',
+        ('plant = "FlexibleJointPlant"\nenc = "EncoderSpeed"\n\n[parameters]\n'
+         'enc.smoothing = 2.5\n\n[inputs]'),
+        (("parameters.enc.smoothing: smoothing = 2.5 must be a whole number from 1 to 1000 (the "
+          "number of speeds averaged)"),)),
     "scenario-parameter-nan": (*with_parameter("plant.K = nan"),
                                ("parameters.plant.K: nan is not finite",)),
     "scenario-parameter-not-a-parameter": (*with_parameter("plant.omega2 = 1.0"),
@@ -423,6 +429,9 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
                                  "[metrics] output"),)),
     "cli-sweep-unknown-metric": (_sweep("--vary", "plant.K=0.7:1.3", "--spec", "speed<=1"), 2,
                                  ("--spec speed<=1: unknown metric 'speed'",)),
+    "cli-sweep-listed-factor-not-positive": (
+        _sweep("--vary", "plant.K=0,1"), 2,
+        ("--vary plant.K=0,1: factors of the nominal plant.K must be positive",)),
     "cli-tune-robust-not-a-plant-parameter": (
         _tune("--robust", "--vary", "controller.Kp0=0.5:2"), 2,
         ("controller.Kp0=0.5:2: tuning varies plant parameters",)),
@@ -668,7 +677,7 @@ def test_bad_baseline_file(tmp_path, fmu_dir, capsys, baselines, case) -> None:
 def extracted(fmu_dir):
     """The FMUs the FMU rows use, each extracted once for the module."""
     fmus = {m: ExtractedFmu(fmu_dir / f"{m}.fmu")
-            for m in ("FlexibleJointPlant", "FuzzyPID", "FlexibleJointLoop")}
+            for m in ("FlexibleJointPlant", "FuzzyPID", "FlexibleJointLoop", "EncoderSpeed")}
     yield fmus
     for fmu in fmus.values():
         fmu.close()
@@ -837,6 +846,43 @@ def fmu_plant_step_too_long(i: FmuInstance, fmu: ExtractedFmu) -> None:
     assert i.get(["omega2"])[0] == pytest.approx(47.3127, rel=1e-5)
 
 
+def fmu_encoder_parameter(values: dict[str, float], text: str
+                          ) -> Callable[[FmuInstance, ExtractedFmu], None]:
+    """An impossible EncoderSpeed parameter: logged at initialization, every step refused."""
+    def calls(i: FmuInstance, fmu: ExtractedFmu) -> None:
+        s = i.slave
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        i.set(values)
+        _ok(i, s.exitInitializationMode)
+        assert_logged(i, f"impossible parameters: {text}")
+        _discard(lambda: s.doStep(0.0, 0.005))
+        assert_logged(i, f"doStep refused: impossible parameters: {text}")
+    return calls
+
+
+def fmu_encoder_count_out_of_range(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize(start_values={"gear_ratio": 19.0})
+    i.do_step(0.005)
+    i.set({"theta": 1e13})
+    _discard(lambda: i.slave.doStep(0.005, 0.005))
+    assert_logged(i, "doStep refused: theta = 10000000000000.0 rad is 1.20958e+17 counts from "
+                  "the zero, beyond 2**53, where float64 counts stop being whole numbers")
+    assert i.get(["omega"]) == [0.0]  # nothing changed ...
+    i.set({"theta": 1.0})
+    i.do_step(0.005)  # ... and a good angle is taken: one speed from the count at t = 0
+    assert i.get(["omega"])[0] == pytest.approx(1.0 / 0.005, rel=1e-4)
+
+
+def fmu_encoder_speed_not_finite(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.do_step(5e-324)  # a step the shell takes, which the next sample's speed divides by
+    i.set({"theta": 1.0})
+    _discard(lambda: i.slave.doStep(5e-324, 0.005))
+    assert_logged(i, "doStep refused: the speed estimate is not finite (636 counts in 5e-324 s)")
+    assert i.get(["omega"]) == [0.0]
+
+
 def assert_logged(i: FmuInstance, text: str) -> None:
     """The instance logged ``text`` with status Error, naming model and instance; clear the log."""
     model = i.fmu.model_description.modelName
@@ -864,6 +910,20 @@ FMU_CASES: dict[str, tuple[str, Callable[[FmuInstance, ExtractedFmu], None]]] = 
     "fmu-loop-step-not-a-multiple": ("FlexibleJointLoop", fmu_loop_step_not_a_multiple),
     "fmu-loop-step-too-long": ("FlexibleJointLoop", fmu_loop_step_too_long),
     "fmu-plant-step-too-long": ("FlexibleJointPlant", fmu_plant_step_too_long),
+    "fmu-encoder-counts-per-rev-not-whole": ("EncoderSpeed", fmu_encoder_parameter(
+        {"counts_per_rev": 2.5}, "counts_per_rev = 2.5 must be a whole number >= 1 (counts per "
+        "revolution of the encoder shaft)")),
+    "fmu-encoder-gear-ratio-not-positive": ("EncoderSpeed", fmu_encoder_parameter(
+        {"gear_ratio": -19.0}, "gear_ratio = -19.0 must be finite and > 0 (encoder shaft turns "
+        "per joint turn)")),
+    "fmu-encoder-smoothing-not-whole": ("EncoderSpeed", fmu_encoder_parameter(
+        {"smoothing": 0.0}, "smoothing = 0.0 must be a whole number from 1 to 1000 (the number "
+        "of speeds averaged)")),
+    "fmu-encoder-offset-outside": ("EncoderSpeed", fmu_encoder_parameter(
+        {"offset": 1.0}, "offset = 1.0 must be in [0, 1) (where the zero lies between two "
+        "counts, in counts)")),
+    "fmu-encoder-count-out-of-range": ("EncoderSpeed", fmu_encoder_count_out_of_range),
+    "fmu-encoder-speed-not-finite": ("EncoderSpeed", fmu_encoder_speed_not_finite),
 }
 
 

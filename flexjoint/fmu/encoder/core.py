@@ -99,8 +99,8 @@ def validate(values: Mapping[str, float]) -> list[str]:
                         f"{MAX_SMOOTHING} (the number of speeds averaged)")
     offset = values.get("offset", 0.0)
     if not 0.0 <= offset < 1.0:
-        problems.append(f"offset = {offset!r} must be in [0, 1) (the fraction of a count at "
-                        "the zero)")
+        problems.append(f"offset = {offset!r} must be in [0, 1) (where the zero lies between "
+                        "two counts, in counts)")
     return problems
 
 
