@@ -9,6 +9,8 @@ parameter is retuned, so a step only passes the inputs to it.
 
 from __future__ import annotations
 
+import math
+
 from ..shell import TableSlave
 from .fuzzy_pid import FuzzyPidLaw, validate_fuzzy_pid_parameters
 from .pid import PidLaw, PidState, validate_parameters
@@ -50,10 +52,16 @@ class _ControllerSlave(TableSlave):
         super()._retune(name, value)
         self._law = self._bind_law()  # the value in force now: the new one, or the old one kept
 
-    def _advance(self, current_time: float, step_size: float) -> None:
-        self.e_a, _, _, gains, self._state = self._law.step(
+    def _advance(self, current_time: float, step_size: float) -> str | None:
+        e_a, _, _, gains, state = self._law.step(
             self._state, self.omega_ref, self.omega2, self.omega1, step_size)
+        if not math.isfinite(sum(gains, e_a + state.integral + state.e_prev + state.de_filt)):
+            return (f"the command or the PID state is not finite (e_a = {e_a!r}, state "
+                    f"{state.to_tuple()!r}): the speeds omega_ref = {self.omega_ref!r}, "
+                    f"omega2 = {self.omega2!r}, omega1 = {self.omega1!r} overflow float64")
+        self.e_a, self._state = e_a, state
         self._store_gains(gains)
+        return None
 
     def _internal_state(self) -> list[float]:
         return list(self._state.to_tuple())

@@ -18,30 +18,35 @@ With ``f1 = f2 = 0`` the plant is exactly the linear system of eq. (10).
 
 Integration is exact: over an interval where the inputs are held (zero-order hold) and no
 joint changes its friction mode, the solution is ``x(t) = Phi(t) x0 + Gamma(t) u`` with
-``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] t)``, cached per (stuck pattern, step size).
-Mode changes (a joint stopping, breaking away or reversing) are located inside the step by
-root finding (Illinois) on the exact solution, so the trajectory does not depend on the
-communication step.
+``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] t)``, cached per (stuck pattern, step size),
+balanced where the units spread the matrix (:mod:`.expm`).  Mode changes (a joint stopping,
+breaking away or reversing) are located inside the step by root finding (Illinois) on the
+exact solution, so the trajectory does not depend on the communication step; a step longer
+than a period of the plant's fastest swing (:func:`fastest_swing`) is taken in pieces of at
+most one, so that the scan for them resolves the swing.  A step whose result is not finite is
+discarded, the state left as it was (:meth:`PlantIntegrator.step`).  The parameter sets for
+which all this holds in float64 are the range of validity (``parameters.range_problems``).
 
 Only numpy is used: this module runs inside the plant FMU.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from .expm import expm
-from .parameters import DEFAULTS
+from .expm import PLAIN_SPREAD, PLAIN_SQUARINGS, balance, expm, scaling_range, squarings
+from .parameters import DEFAULTS, joint_one_inertia, spring_frequency
 
 __all__ = [
     "STATE_NAMES",
     "PlantIntegrator",
     "PlantModel",
     "build_model",
-    "state_derivative",
+    "fastest_swing",
     "steady_state_voltage",
 ]
 
@@ -50,6 +55,7 @@ _OMEGA = (1, 3)  # index of omega1, omega2 in x
 _THETA = (0, 2)
 _MAX_EVENTS_PER_STEP = 32  # bounds the work of a step; real runs see a handful per run
 _SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
+_MAX_PIECES = 1_000_000  # most pieces of one step (see PlantIntegrator.max_step)
 _BISECTIONS = 60  # most root-finding iterations per event
 _ROOT_TOL = 1e-13  # s: width of the bracket around an event time
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
@@ -121,6 +127,32 @@ def build_model(params: Mapping[str, float] | None = None) -> PlantModel:
     return PlantModel(dict(p), a, b, torque, (p["f1"], p["f2"]))
 
 
+def fastest_swing(params: Mapping[str, float]) -> float:
+    """The fastest frequency (rad/s) at which the plant's state swings, friction aside.
+
+    The larger of the spring's natural frequency (eqs. 8-9) and, when they are underdamped,
+    the frequency at which armature current and joint I swing against each other through
+    the back EMF (eqs. 4 and 8: ``w**2 = Km Ke i_m**2 / (L J_I)`` against the damping
+    ``(R/L + C1/J_I) / 2``).  A guard of the stick-slip (a joint's speed) can cross zero about
+    twice per period of this swing, so the event scan needs several points per period.
+
+    Parameters
+    ----------
+    params : mapping
+        Plant parameters (SI), all of them.
+
+    Returns
+    -------
+    float
+    """
+    p = params
+    j_one = joint_one_inertia(p)
+    natural = p["Km"] * p["Ke"] * p["i_m"] * p["i_m"] / (p["L"] * j_one)
+    damping = 0.5 * (p["R"] / p["L"] + p["C1"] / j_one)
+    armature = math.sqrt(natural - damping * damping) if natural > damping * damping else 0.0
+    return max(spring_frequency(p), armature)
+
+
 def steady_state_voltage(params: Mapping[str, float] | None, omega: float,
                          tau_d2: float = 0.0) -> float:
     """Constant ``e_a`` at which both joints slide at ``omega`` (rad/s) in steady state.
@@ -134,11 +166,6 @@ def steady_state_voltage(params: Mapping[str, float] | None, omega: float,
     load = (p["C1"] + p["C2"]) * omega + sign * (p["f1"] + p["f2"]) - tau_d2
     current = load / (p["Km"] * p["i_m"])
     return p["R"] * current + p["Ke"] * p["i_m"] * omega
-
-
-def state_derivative(model: PlantModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Return dx/dt of eq. (10) for state ``x`` and input ``u = [e_a, tau_d2, F1, F2]``."""
-    return model.a @ x + model.b @ u
 
 
 class PlantIntegrator:
@@ -163,6 +190,7 @@ class PlantIntegrator:
         self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
         self._cached_step = 0.0
         self._scan_cache: dict[tuple[bool, bool, float], np.ndarray] = {}
+        self._scalings: dict[tuple[bool, bool], tuple[np.ndarray, bool]] = {}
         self._friction = model.friction
         self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
         ab = np.hstack([model.a, model.b])
@@ -171,6 +199,18 @@ class PlantIntegrator:
         self.z = np.zeros(9)
         self._x = [0.0] * 5  # z[:5] as plain floats, kept equal to it
         self.modes = [0, 0]
+        swing = fastest_swing(model.params) if self._frictional else 0.0
+        # one period of the fastest swing per piece: the scan then has 8 points per period
+        self._event_span = 2.0 * math.pi / swing if swing > 0.0 else math.inf
+        # Over a step shorter than an eighth of that period the guards are near straight
+        # lines, and their end values and slopes say whether one may cross; over a longer
+        # one a guard can dip below zero and come back between the ends: scan it always.
+        self._trusted_span = self._event_span / _SCAN_POINTS
+        self.max_step = _MAX_PIECES * self._event_span
+        """The longest step (s) taken: a step with friction is cut into pieces no longer than
+        a period of the fastest swing of the state, at most 1e6 of them (inf without friction)."""
+        self.discarded = ""
+        """Why the last step that returned False was discarded."""
         self.reset()
 
     @property
@@ -204,26 +244,78 @@ class PlantIntegrator:
         self._x = self.z[:5].tolist()
 
     # --- stepping ----------------------------------------------------------------------
-    def step(self, e_a: float, tau_d2: float, h: float) -> None:
-        """Advance the state by ``h`` seconds with ``e_a`` and ``tau_d2`` held constant."""
+    def step(self, e_a: float, tau_d2: float, h: float) -> bool:
+        """Advance the state by ``h`` seconds with ``e_a`` and ``tau_d2`` held constant.
+
+        Returns
+        -------
+        bool
+            True; False when the step is discarded, the state left as it was and the reason
+            in :attr:`discarded`: its result is not finite (huge inputs held long enough
+            overflow float64), friction changed mode more than 32 times within it, or it is
+            longer than :attr:`max_step`.
+        """
+        if h > self._event_span:
+            return self._step_in_pieces(e_a, tau_d2, h)
+        return self._step_once(e_a, tau_d2, h, h)
+
+    def _step_once(self, e_a: float, tau_d2: float, h: float, whole: float) -> bool:
+        """:meth:`step` over at most one event span (a piece of a step of ``whole`` s):
+        events located, the result checked."""
+        before = self._x
         t_left = h
         for _ in range(_MAX_EVENTS_PER_STEP):
             self._resolve_modes(e_a, tau_d2)
             end = self._step_matrix(t_left, cache=(t_left == h)).dot(self.z)
             r = end.tolist()
-            t_event = self._first_event(t_left) if self._needs_event_search(r, t_left) else None
+            search = t_left > self._trusted_span or self._needs_event_search(r, t_left)
+            t_event = self._first_event(t_left) if search else None
             if t_event is None:  # no mode change: the product holds the end of the step
+                if not math.isfinite(r[0] + r[1] + r[2] + r[3] + r[4]):  # NaN, inf, overflow
+                    return self._discard(before, self._overflow(e_a, tau_d2, whole))
                 self.z, self._x = end[:9], r[:5]
-                return
+                return True
             self.z[:5] = self._propagate(t_event)
             self._snap_stopped_joints()
             self._sync_x()
             t_left -= t_event
             if t_left <= 0.0:
-                return
-        self._resolve_modes(e_a, tau_d2)
-        self.z[:5] = self._propagate(t_left)
-        self._sync_x()
+                break
+        else:
+            within = f"a step of {h!r} s" if h == whole else f"{h!r} s of a step of {whole!r} s"
+            return self._discard(before, (
+                f"friction changed mode more than {_MAX_EVENTS_PER_STEP} times within {within} "
+                "(stick-slip faster than the plant's swing); take shorter steps"))
+        if not math.isfinite(sum(self._x)):
+            return self._discard(before, self._overflow(e_a, tau_d2, whole))
+        return True
+
+    def _step_in_pieces(self, e_a: float, tau_d2: float, h: float) -> bool:
+        """:meth:`step` over more than one event span: in equal pieces of at most one."""
+        pieces = math.ceil(h / self._event_span)
+        if pieces > _MAX_PIECES:
+            return self._discard(self._x, (
+                f"a step of {h!r} s is longer than {self.max_step:.3g} s, the longest in which "
+                f"the friction events are located ({_MAX_PIECES} pieces, each a period of the "
+                "plant's fastest swing); split it into shorter steps"))
+        before = self._x
+        piece = h / pieces
+        for _ in range(pieces):
+            if not self._step_once(e_a, tau_d2, piece, h):
+                self.load_state(before)
+                return False
+        return True
+
+    def _discard(self, before: list[float], reason: str) -> bool:
+        """Put the state back to ``before``, keep the reason, and return False."""
+        self.load_state(before)
+        self.discarded = reason
+        return False
+
+    @staticmethod
+    def _overflow(e_a: float, tau_d2: float, h: float) -> str:
+        return (f"the state is not finite within a step of {h!r} s: e_a = {e_a!r} V and "
+                f"tau_d2 = {tau_d2!r} N.m held that long overflow float64")
 
     def _resolve_modes(self, e_a: float, tau_d2: float) -> None:
         """Set the inputs into ``z`` and decide which joints stick and which slide (and which way)."""
@@ -316,8 +408,36 @@ class PlantIntegrator:
                 ab[_THETA[j], :] = 0.0
                 ab[_OMEGA[j], :] = 0.0
         augmented = np.zeros((9, 9))
+        augmented[:5, :] = ab
+        scaling, spread = self._scaling(stuck1, stuck2, augmented)
         augmented[:5, :] = ab * t
-        return expm(augmented)[:5, :], ab
+        balanced = spread or squarings(
+            float(np.max(np.sum(np.abs(augmented), axis=0)))) > PLAIN_SQUARINGS
+        pg = expm(augmented, scaling if balanced else None)[:5, :]
+        # A stuck joint's rows are exactly those of the identity; the exponential's linear
+        # solve leaves rounding in them.  In the speed's row that rounding would unstick the
+        # joint (a speed of 1e-18 rad/s slides), so it is cleared; in the angle's row it moves
+        # the angle by an ulp on the plain path, by more on the balanced one, cleared there.
+        for j, stuck in enumerate((stuck1, stuck2)):
+            if stuck:
+                for row in (_OMEGA[j], _THETA[j]) if balanced else (_OMEGA[j],):
+                    pg[row, :] = 0.0
+                    pg[row, row] = 1.0
+        return pg, ab
+
+    def _scaling(self, stuck1: bool, stuck2: bool, augmented: np.ndarray
+                 ) -> tuple[np.ndarray, bool]:
+        """The mode's balancing, and whether it spreads the states so far that the plain
+        exponential would lose its small entries (:data:`~.expm.PLAIN_SPREAD`).
+
+        The balancing of ``[[A, B], [0, 0]] t`` does not depend on ``t``, so it is worked out
+        once per friction mode (``augmented`` is the matrix at ``t = 1``).
+        """
+        key = (stuck1, stuck2)
+        if key not in self._scalings:
+            d = balance(augmented)[1]
+            self._scalings[key] = (d, scaling_range(d, augmented) > PLAIN_SPREAD)
+        return self._scalings[key]
 
     def _propagate(self, t: float) -> np.ndarray:
         """State after ``t`` seconds in the current mode, from the current ``z``."""
@@ -370,19 +490,28 @@ class PlantIntegrator:
     def _bisect(self, lo: float, hi: float) -> float:
         """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``.
 
-        Illinois (regula falsi with halving) on the smallest guard, kept inside the bracket
-        and falling back to bisection, until the bracket is below ``_ROOT_TOL`` seconds.
+        Illinois (regula falsi, halving the guard value of an end that stays twice) on the
+        smallest guard, until the bracket is below ``_ROOT_TOL`` seconds.  The estimate is
+        kept half the tolerance inside the bracket: once one end sits at the crossing, the
+        next estimate lands just across it and closes the bracket (about six iterations per
+        event).  An estimate outside the bracket (equal or non-finite guard values) falls
+        back to the midpoint.
         """
         g_lo = self._guard_floor(self._propagate(lo) if lo > 0.0 else self.z[:5])
         g_hi = self._guard_floor(self._propagate(hi))
         side = 0
+        margin = 0.5 * _ROOT_TOL
         for _ in range(_BISECTIONS):
             width = hi - lo
             if width <= _ROOT_TOL:
                 break
             c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else lo + 0.5 * width
-            if not lo + 0.01 * width < c < hi - 0.01 * width:
+            if not lo < c < hi:
                 c = lo + 0.5 * width
+            elif c < lo + margin:
+                c = lo + margin
+            elif c > hi - margin:
+                c = hi - margin
             x = self._propagate(c)
             if self._crossed(x):
                 hi, g_hi = c, self._guard_floor(x)

@@ -12,10 +12,10 @@ from .parameters import validate
 from .variables import DESCRIPTION, START_VALUES, VARIABLES
 
 MAX_STEP_SIZE = 1e5
-"""The longest ``doStep`` (s, about 28 h) the plant takes in one exact step.  The exact
-step's matrix exponential loses accuracy as the step grows (one 22 V step from rest against
-the steady state: omega within 1.2e-7 relative at 1e5 s, 6e-6 at 1e6 s, 0.5 % at 1e9 s,
-meaningless at 1e12 s, zeros or NaN from 1e15 s), so a longer step is refused."""
+"""The longest ``doStep`` (s, about 28 h) the plant takes.  The range of validity's bound on
+the plant's fastest rate (``parameters.MAX_RATE``) holds the exact step's squarings within
+float64's range for steps up to this length; with friction, a step is also at most
+``PlantIntegrator.max_step`` (a million pieces of one period of the fastest swing)."""
 
 
 class FlexibleJointPlant(TableSlave):
@@ -29,24 +29,29 @@ class FlexibleJointPlant(TableSlave):
         super().__init__(**kwargs)
         self.description = DESCRIPTION
         self._plant: PlantIntegrator | None = None
+        self._max_step = MAX_STEP_SIZE
 
     def _check_parameters(self) -> list[str]:
         return validate(self.parameter_values())
 
     def _start(self) -> None:
         self._plant = PlantIntegrator(build_model(self.parameter_values()))
+        self._max_step = min(MAX_STEP_SIZE, self._plant.max_step)
         self._store_outputs()
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
         reason = super()._step_problem(current_time, step_size)
-        if reason or step_size <= MAX_STEP_SIZE:
+        if reason or step_size <= self._max_step:
             return reason
-        return (f"communication step {step_size!r} s is longer than {MAX_STEP_SIZE:g} s, beyond "
-                "which the exact step loses accuracy; split it into shorter steps")
+        return (f"communication step {step_size!r} s is longer than {self._max_step:.6g} s, "
+                "the longest the plant takes with these parameters (range of validity); "
+                "split it into shorter steps")
 
-    def _advance(self, current_time: float, step_size: float) -> None:
-        self._plant.step(self.e_a, self.tau_d2, step_size)
+    def _advance(self, current_time: float, step_size: float) -> str | None:
+        if not self._plant.step(self.e_a, self.tau_d2, step_size):
+            return self._plant.discarded
         self._store_outputs()
+        return None
 
     def _store_outputs(self) -> None:
         self.theta1, self.omega1, self.theta2, self.omega2, self.i_d = self._plant.state_list()

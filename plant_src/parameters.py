@@ -6,15 +6,22 @@ identified in section 3.  The paper gives no motor or inertia data (Table A1 onl
 names them), so the others are representative values of a 24 V maxon RE 25 class
 motor and of small mass blocks (docs/model.md lists them with their sources).
 
+It also states the plant's range of validity (:func:`range_problems`): the parameter sets
+whose exact step float64 arithmetic cannot carry to its accuracy are refused like impossible
+ones, by the FMUs and by every tool, with the same message.
+
 Only the Python standard library is used: this module runs inside the plant FMU.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from typing import NamedTuple
 
-__all__ = ["DEFAULTS", "NON_NEGATIVE", "STRICTLY_POSITIVE", "Parameter", "validate"]
+__all__ = ["DEFAULTS", "MAX_RATE", "MAX_SPRING_FREQUENCY", "NON_NEGATIVE", "STRICTLY_POSITIVE",
+           "Parameter", "fastest_rate", "joint_one_inertia", "range_problems",
+           "spring_frequency", "validate"]
 
 
 class Parameter(NamedTuple):
@@ -56,18 +63,190 @@ NON_NEGATIVE = ("K", "C1", "C2", "f1", "f2")
 """Parameters that must be >= 0: stiffness, viscous and Coulomb friction."""
 
 
+MAX_SPRING_FREQUENCY = 1e5
+"""rad/s: the highest natural frequency of the torsion spring, ``sqrt(K (1/J_I + 1/J2))``.
+
+The spring's torque is ``K (theta1 - theta2)``, and float64 angles resolve that twist only
+to about 1e-16 of the angles themselves: the rounding of the angles shakes the spring's mode,
+and the speeds drift from the exact solution by about ``1e-15 * w * theta`` relative (``w``
+the spring's natural frequency, ``theta`` the angle turned).  At 1e5 rad/s that is 1e-6 after
+1e4 rad of rotation (28 minutes at the default's 47 rad/s take 8e4 rad: 1e-5); with the
+defaults' 9.75 rad/s, 1e-6 takes 1e9 rad.  A stiffer spring is, for any use of this model,
+a rigid joint: the bound twists it by less than its torque over 1.9e5 N.m/rad."""
+
+MAX_RATE = 1e100
+"""1/s: the fastest rate of eq. (10) (:func:`fastest_rate`).  The exact step squares its
+matrix exponential about ``log2(rate * h)`` times; up to about 1e190 the slow modes keep
+their digits (tested to 1e-14), beyond, the scaled matrix leaves float64's exponent range.
+1e100 leaves that margin for the longest step the plant takes (1e5 s)."""
+
+
+def joint_one_inertia(p: Mapping[str, float]) -> float:
+    """``J i_m**2`` (kg.m2): the inertia of joint I with the motor, on the joint side (eq. 1)."""
+    return p["J1"] + (p["J0"] + p["Jr"]) * p["i_m"] * p["i_m"]
+
+
+def spring_frequency(p: Mapping[str, float]) -> float:
+    """The torsion spring's natural frequency ``sqrt(K (1/J_I + 1/J2))`` (rad/s), eqs. (8)-(9).
+
+    The frequency at which joints I and II swing against each other, the motor's damping
+    left out: no mode of the plant, friction modes included, turns the spring faster.
+    """
+    return math.sqrt(p["K"] * (1.0 / joint_one_inertia(p) + 1.0 / p["J2"]))
+
+
+def fastest_rate(p: Mapping[str, float]) -> float:
+    """The fastest rate of eq. (10) (1/s): the largest of ``R/L`` (the armature, eq. 4),
+    ``C1/J_I`` and ``C2/J2`` (the viscous terms, eqs. 8-9), the spring's natural frequency
+    and ``sqrt(Km Ke i_m**2 / (L J_I))`` (armature and inertia swinging, eqs. 4 and 8).
+
+    Up to a small factor the largest eigenvalue of A, however the units scale its entries.
+    """
+    j_one = joint_one_inertia(p)
+    electromechanical = p["Km"] * p["i_m"] * (p["Ke"] * p["i_m"]) / (p["L"] * j_one)
+    rates = (p["R"] / p["L"], p["C1"] / j_one, p["C2"] / p["J2"], spring_frequency(p),
+             math.sqrt(electromechanical))
+    return math.inf if any(math.isnan(r) for r in rates) else max(rates)
+
+
+def _coefficients(p: Mapping[str, float]) -> tuple[float, ...]:
+    """The entries of A and B of eq. (10), as :func:`~.core.build_model` forms them."""
+    j_one = joint_one_inertia(p)
+    return (p["K"] / j_one, p["C1"] / j_one, p["Km"] * p["i_m"] / j_one, p["K"] / p["J2"],
+            p["C2"] / p["J2"], p["Ke"] * p["i_m"] / p["L"], p["R"] / p["L"], 1.0 / p["L"],
+            1.0 / p["J2"], 1.0 / j_one)
+
+
+def _largest_coefficient(p: Mapping[str, float]) -> float:
+    values = _coefficients(p)
+    return math.inf if not all(map(math.isfinite, values)) else max(map(abs, values))
+
+
+class _Bound(NamedTuple):
+    """One bound of the range of validity: ``quantity(p) <= limit``."""
+
+    quantity: Callable[[Mapping[str, float]], float]
+    limit: float
+    names: tuple[str, ...]  # the parameters the quantity depends on
+    describe: Callable[[float, float], str]  # (quantity, limit) -> why the set is refused
+
+
+_INERTIAS = ("J0", "Jr", "J1", "i_m")
+_SEE = "docs/model.md, 'Range of validity'"
+_BOUNDS = (
+    _Bound(_largest_coefficient, 1e300, ("L", "J2", "K", "C1", "C2", "Ke", "Km", "R",
+                                         *_INERTIAS),
+           lambda q, limit: f"a coefficient of eq. (10) is {q:.3g} (SI), above {limit:.0e}, "
+                            "where float64 overflows"),
+    _Bound(spring_frequency, MAX_SPRING_FREQUENCY, ("K", "J2", *_INERTIAS),
+           lambda q, limit: (
+               f"the spring's natural frequency sqrt(K*(1/J_I + 1/J2)), J_I = J1 + "
+               f"(J0 + Jr)*i_m**2, is {q:.3g} rad/s, above {limit:.0e} rad/s, where float64 "
+               f"angles cannot resolve the spring's twist theta1 - theta2 (a stiffer spring "
+               f"is a rigid joint; {_SEE})")),
+    _Bound(fastest_rate, MAX_RATE, ("L", "R", "C1", "C2", "J2", "Ke", "Km", "K", *_INERTIAS),
+           lambda q, limit: (
+               f"the fastest rate of eq. (10) (the largest of R/L, C1/J_I, C2/J2, "
+               f"sqrt(Km*Ke*i_m**2/(L*J_I)) and the spring's frequency) is {q:.3g} 1/s, "
+               f"above {limit:.0e} 1/s, where the exact step's squarings leave float64's "
+               f"range ({_SEE})")),
+)
+
+
+def range_problems(values: Mapping[str, float]) -> list[str]:
+    """Return the bounds of the plant's range of validity that a parameter set breaks.
+
+    Parameters
+    ----------
+    values : mapping
+        Parameter name to value (SI); missing ones take their defaults.  Each value must
+        already be valid on its own (:func:`validate` checks that first).
+
+    Returns
+    -------
+    list of str
+        One line per broken bound, empty inside the range.  Each line starts with the
+        parameter farthest from its default among those the bound depends on, and says
+        the value that parameter would need with the others as given.
+    """
+    p = {name: par.value for name, par in DEFAULTS.items()}
+    p.update(values)
+    problems = []
+    for bound in _BOUNDS:
+        q = _evaluate(bound.quantity, p)
+        if q <= bound.limit:
+            continue
+        problems.append(_bound_message(bound, p, q))
+        break  # the later bounds assume the earlier ones hold
+    return problems
+
+
+def _evaluate(quantity: Callable[[Mapping[str, float]], float], p: Mapping[str, float]) -> float:
+    try:
+        q = quantity(p)
+    except (OverflowError, ZeroDivisionError):
+        return math.inf
+    return math.inf if math.isnan(q) else q
+
+
+def _bound_message(bound: _Bound, p: dict[str, float], q: float) -> str:
+    """The line for a broken bound, naming the parameter farthest off its default."""
+    def off(name: str) -> float:
+        value, default = p[name], DEFAULTS[name].value
+        return abs(math.log(value / default)) if value > 0.0 else math.inf
+
+    suspects = sorted((n for n in bound.names if p[n] != DEFAULTS[n].value), key=off,
+                      reverse=True)
+    why = bound.describe(q, bound.limit)
+    for name in suspects:
+        edge = _edge(bound, p, name)
+        if edge is not None:
+            side = "at most" if edge < p[name] else "at least"
+            unit = "" if DEFAULTS[name].unit == "1" else f" {DEFAULTS[name].unit}"
+            return (f"{name} = {p[name]!r} must be {side} {edge:.3g}{unit} with the other "
+                    f"parameters as given: {why}")
+    name = suspects[0] if suspects else bound.names[0]
+    return f"{name} = {p[name]!r} is outside the plant's range of validity: {why}"
+
+
+def _edge(bound: _Bound, p: dict[str, float], name: str) -> float | None:
+    """The value of ``name`` between its value and its default where the bound is met with
+    equality (kept on the side that meets it), or None when its default does not meet it."""
+    trial = dict(p)
+
+    def meets(value: float) -> bool:
+        trial[name] = value
+        return _evaluate(bound.quantity, trial) <= bound.limit
+
+    good, bad = DEFAULTS[name].value, p[name]
+    if not meets(good) or bad <= 0.0:
+        return None
+    lo, hi = math.log(good), math.log(bad)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if meets(math.exp(mid)):
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(lo)
+
+
 def validate(values: dict[str, float]) -> list[str]:
     """Return every problem with a set of plant parameters, one readable line each.
 
     Parameters
     ----------
     values : dict
-        Parameter name to value (SI units).  Unknown names are reported too.
+        Parameter name to value (SI units), the defaults standing for missing ones.
+        Unknown names are reported too.
 
     Returns
     -------
     list of str
-        Empty when the parameters describe a physical plant.
+        Empty when the parameters describe a physical plant inside the range of validity
+        (:func:`range_problems`); each line starts with the parameter it names.
     """
     problems = [f"unknown plant parameter '{name}'" for name in values if name not in DEFAULTS]
     for name, value in values.items():
@@ -79,4 +258,4 @@ def validate(values: dict[str, float]) -> list[str]:
             problems.append(f"{name} = {value!r} must be > 0 ({DEFAULTS[name].description})")
         elif name in NON_NEGATIVE and value < 0:
             problems.append(f"{name} = {value!r} must be >= 0 ({DEFAULTS[name].description})")
-    return problems
+    return problems or range_problems(values)

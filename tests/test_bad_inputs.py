@@ -98,6 +98,10 @@ SCENARIO_CASES: dict[str, tuple[str, str | None, tuple[str, ...]]] = {
                                         ("parameters.plant.K: 'stiff' is not a number",)),
     "scenario-parameter-impossible": (*with_parameter("plant.J2 = -1.0"),
                                       ("parameters.plant.J2: J2 = -1.0 must be > 0",)),
+    "scenario-parameter-out-of-range": (*with_parameter("plant.L = 1.0e-250"),
+                                        (("parameters.plant.L: L = 1e-250 must be at least "
+                                          "2.32e-100 H with the other parameters as given: "
+                                          "the fastest rate of eq. (10)"),)),
     "scenario-encoder-parameter-not-whole": (
         'plant = "FlexibleJointPlant"\n\n[inputs]',
         ('plant = "FlexibleJointPlant"\nenc = "EncoderSpeed"\n\n[parameters]\n'
@@ -156,6 +160,13 @@ PARAMETER_CASES: dict[str, tuple[str | None, str, tuple[str, ...]]] = {
     "params-impossible": ("[FlexibleJointPlant]\nJ2 = -1.0\n", "build",
                           (("[FlexibleJointPlant].J2: J2 = -1.0 must be > 0 (Moment of inertia "
                             "of joint II)"),)),
+    "params-out-of-range": ("[FlexibleJointPlant]\nK = 1.0e30\n", "build",
+                            (("[FlexibleJointPlant].K: K = 1e+30 must be at most 1.92e+05 "
+                              "N.m/rad with the other parameters as given: the spring's natural "
+                              "frequency"),)),
+    "params-identify-out-of-range": ("[FlexibleJointPlant]\nJ2 = 1.0e-20\n", "identify",
+                                     (("[FlexibleJointPlant].J2: J2 = 1e-20 must be at least "
+                                       "1.83e-13 kg.m2"),)),
     "params-controller-impossible": ("[FuzzyPID]\nu_max = -1.0\n", "build",
                                      ("[FuzzyPID].u_max: u_max = -1.0: must be finite and > 0",)),
     "params-nan": ("[FlexibleJointPlant]\nK = nan\n", "build",
@@ -429,6 +440,12 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
                                  "[metrics] output"),)),
     "cli-sweep-unknown-metric": (_sweep("--vary", "plant.K=0.7:1.3", "--spec", "speed<=1"), 2,
                                  ("--spec speed<=1: unknown metric 'speed'",)),
+    "cli-sweep-out-of-range": (_sweep("--vary", "plant.K=abs:0.001:1e40"), 2, (
+        "fig8_step.toml: 2 of 2 samples are refused (narrow the range); sample 0 (plant.K = ",
+        "): runs.fuzzy_pid: plant.K: K = ", "must be at most 1.92e+05 N.m/rad")),
+    "cli-tune-robust-out-of-range": (
+        _tune("--robust", "--vary", "plant.K=abs:1e6:1e7"), 2,
+        ("a sampled plant is impossible: K = ", "must be at most 1.92e+05 N.m/rad")),
     "cli-sweep-listed-factor-not-positive": (
         _sweep("--vary", "plant.K=0,1"), 2,
         ("--vary plant.K=0,1: factors of the nominal plant.K must be positive",)),
@@ -677,7 +694,7 @@ def test_bad_baseline_file(tmp_path, fmu_dir, capsys, baselines, case) -> None:
 def extracted(fmu_dir):
     """The FMUs the FMU rows use, each extracted once for the module."""
     fmus = {m: ExtractedFmu(fmu_dir / f"{m}.fmu")
-            for m in ("FlexibleJointPlant", "FuzzyPID", "FlexibleJointLoop", "EncoderSpeed")}
+            for m in ("FlexibleJointPlant", "FuzzyPID", "PID", "FlexibleJointLoop", "EncoderSpeed")}
     yield fmus
     for fmu in fmus.values():
         fmu.close()
@@ -841,9 +858,68 @@ def fmu_plant_step_too_long(i: FmuInstance, fmu: ExtractedFmu) -> None:
     i.set({"e_a": 22.0})
     _discard(lambda: i.slave.doStep(0.0, 1e300))
     assert_logged(i, "doStep refused: communication step 1e+300 s is longer than 100000 s, "
-                  "beyond which the exact step loses accuracy; split it into shorter steps")
+                  "the longest the plant takes with these parameters (range of validity); "
+                  "split it into shorter steps")
     i.do_step(1e5)  # the longest step taken: the steady state of 22 V
     assert i.get(["omega2"])[0] == pytest.approx(47.3127, rel=1e-5)
+
+
+def fmu_out_of_range(parameter: dict[str, float], text: str
+                     ) -> Callable[[FmuInstance, ExtractedFmu], None]:
+    """A plant parameter beyond the range of validity, set in initialization mode."""
+    def calls(i: FmuInstance, fmu: ExtractedFmu) -> None:
+        s = i.slave
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        i.set(parameter)
+        _ok(i, s.exitInitializationMode)
+        assert_logged(i, f"impossible parameters: {text}")
+        for _ in range(2):
+            _discard(lambda: s.doStep(0.0, 0.005))
+            assert_logged(i, f"doStep refused: impossible parameters: {text}")
+    return calls
+
+
+def fmu_plant_step_not_finite(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.set({"e_a": 22.0})
+    i.do_step(0.005)
+    before = i.get(["theta1", "omega1", "theta2", "omega2", "i_d"])
+    i.set({"e_a": 1e308})
+    _discard(lambda: i.slave.doStep(0.005, 100.0))
+    assert_logged(i, "doStep discarded: the state is not finite within a step of 100.0 s: "
+                  "e_a = 1e+308 V and tau_d2 = 0.0 N.m held that long overflow float64; the "
+                  "state is unchanged")
+    assert i.get(["theta1", "omega1", "theta2", "omega2", "i_d"]) == before
+    i.set({"e_a": 22.0})
+    i.do_step(0.005)  # from where it was
+    assert i.get(["omega1"])[0] > before[1]
+
+
+def fmu_loop_step_not_finite(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize(start_values={"omega_ref": 34.9})
+    i.do_step(0.005)
+    names = ["theta1", "omega1", "theta2", "omega2", "i_d", "e_a", "Kp"]
+    before = i.get(names)
+    i.set({"tau_d2": 1e308})
+    _discard(lambda: i.slave.doStep(0.005, 0.05))
+    assert_logged(i, "doStep discarded: the state is not finite within a step of 0.005 s: "
+                  "e_a = ")
+    assert i.get(names) == before  # plant and controller as they were
+    i.set({"tau_d2": 0.0})
+    i.do_step(0.005)
+
+
+def fmu_controller_not_finite(i: FmuInstance, fmu: ExtractedFmu) -> None:
+    i.initialize()
+    i.do_step(0.005)
+    before = i.get(["e_a", "Kp"])
+    i.set({"omega_ref": 1e308, "omega2": -1e308})  # each finite, their difference is not
+    _discard(lambda: i.slave.doStep(0.005, 0.005))
+    assert_logged(i, "doStep discarded: the command or the PID state is not finite (e_a = ")
+    assert i.get(["e_a", "Kp"]) == before
+    i.set({"omega_ref": 1.0, "omega2": 0.0})
+    i.do_step(0.005)
 
 
 def fmu_encoder_parameter(values: dict[str, float], text: str
@@ -924,6 +1000,15 @@ FMU_CASES: dict[str, tuple[str, Callable[[FmuInstance, ExtractedFmu], None]]] = 
         "counts, in counts)")),
     "fmu-encoder-count-out-of-range": ("EncoderSpeed", fmu_encoder_count_out_of_range),
     "fmu-encoder-speed-not-finite": ("EncoderSpeed", fmu_encoder_speed_not_finite),
+    "fmu-plant-out-of-range": ("FlexibleJointPlant", fmu_out_of_range(
+        {"K": 1e30}, "K = 1e+30 must be at most 1.92e+05 N.m/rad with the other parameters "
+        "as given: the spring's natural frequency")),
+    "fmu-loop-out-of-range": ("FlexibleJointLoop", fmu_out_of_range(
+        {"L": 1e-250}, "L = 1e-250 must be at least 2.32e-100 H with the other parameters "
+        "as given: the fastest rate of eq. (10)")),
+    "fmu-plant-step-not-finite": ("FlexibleJointPlant", fmu_plant_step_not_finite),
+    "fmu-loop-step-not-finite": ("FlexibleJointLoop", fmu_loop_step_not_finite),
+    "fmu-controller-not-finite": ("PID", fmu_controller_not_finite),
 }
 
 

@@ -174,13 +174,21 @@ class TableSlave(Fmi2Slave):
         return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """Advance by ``step_size``; False (fmi2Discard) with a logged reason when refused."""
+        """Advance by ``step_size``; False (fmi2Discard) with a logged reason when refused.
+
+        A step is refused before it runs (:meth:`_step_problem`), or discarded after, when
+        the model finds its result unusable (not finite): the model then keeps the state it
+        had, and the FMU stays at its time.
+        """
         try:  # the hot path of every co-simulation step: no wrapper call in between
             reason = self._step_problem(current_time, step_size)
             if reason:
                 self._log_error(f"doStep refused: {reason}")
                 return False
-            self._advance(current_time, step_size)
+            reason = self._advance(current_time, step_size)
+            if reason:
+                self._log_error(f"doStep discarded: {reason}; the state is unchanged")
+                return False
             self._time = current_time + step_size
             return True
         except Exception as exc:  # noqa: BLE001 - no exception may reach pythonfmu
@@ -395,8 +403,12 @@ class TableSlave(Fmi2Slave):
         """Build the model from the parameters and put it at its initial state."""
 
     @abstractmethod
-    def _advance(self, current_time: float, step_size: float) -> None:
-        """Advance the model by one communication step and store its outputs."""
+    def _advance(self, current_time: float, step_size: float) -> str | None:
+        """Advance the model by one communication step and store its outputs.
+
+        Return None (or ''), or why the step is discarded: the model found its result not
+        finite and kept, outputs included, the state it had before the step.
+        """
 
     def _internal_state(self) -> list[float]:
         """Return the state that is not in the registered variables, as floats."""

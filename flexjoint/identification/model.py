@@ -25,7 +25,7 @@ import numpy as np
 from flexjoint.errors import UserError
 from flexjoint.fmu.encoder.core import difference_speeds, estimates, moving_mean
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model
-from flexjoint.fmu.plant.parameters import DEFAULTS
+from flexjoint.fmu.plant.parameters import DEFAULTS, range_problems
 from flexjoint.fmu.plant.variables import MODEL_NAME
 
 __all__ = ["PRIORS", "SPEEDS", "UNKNOWN", "UNKNOWN_UNITS", "check_speeds", "known_parameters",
@@ -106,12 +106,24 @@ def simulate_states(params: Mapping[str, float], e_a: np.ndarray, step: float
     Returns
     -------
     ndarray, shape (n, 4)
-        ``theta1``, ``omega1``, ``theta2``, ``omega2`` at each sample instant, SI.
+        ``theta1``, ``omega1``, ``theta2``, ``omega2`` at each sample instant, SI; NaN from a
+        step whose result is not finite.
+
+    Raises
+    ------
+    UserError
+        When the parameters lie outside the plant's range of validity (a fit that strays
+        there is stopped, not fed a trajectory float64 cannot compute).
     """
+    problems = range_problems(params)
+    if problems:
+        raise UserError(f"the plant parameters reached are refused: {'; '.join(problems)}")
     plant = PlantIntegrator(build_model(params))
     states = np.zeros((len(e_a), 4))
     for k in range(1, len(e_a)):
-        plant.step(float(e_a[k]), 0.0, step)
+        if not plant.step(float(e_a[k]), 0.0, step):
+            states[k:] = np.nan
+            break
         states[k] = plant.z[:4]
     return states
 

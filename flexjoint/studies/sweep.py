@@ -41,7 +41,8 @@ from flexjoint.scenarios.metrics import METRIC_NAMES
 from flexjoint.scenarios.schema import Scenario
 
 __all__ = ["METHODS", "OPERATORS", "SampleResult", "Spec", "SweepPlan", "Variation",
-           "evaluate_sample", "make_plan", "nominal_value", "sample_table", "summarize"]
+           "check_samples", "evaluate_sample", "make_plan", "nominal_value", "sample_table",
+           "summarize"]
 
 METHODS = ("lhs", "mc")
 """Latin hypercube (default) or plain Monte Carlo sampling."""
@@ -211,6 +212,64 @@ def sample_table(variations: Sequence[Variation], nominals: Sequence[float], cou
             share = np.floor(unit[:, column] * len(choices)).astype(int)
             table[:, column] = choices[np.minimum(share, len(choices) - 1)]
     return table
+
+
+def check_samples(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
+                  names: Sequence[str], values: np.ndarray) -> None:
+    """Refuse, before anything runs, samples whose parameters an FMU would refuse.
+
+    Each sample's values, over each run's parameters and the FMUs' start values, go
+    through the checks of the FMU's model (``flexjoint build``'s models: impossible values
+    and the plant's range of validity), which are the FMU's own checks: the message is the
+    one the FMU would log.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The checked scenario.
+    infos : mapping
+        Run -> instance -> FmuInfo.
+    names : sequence of str
+        The varied ``instance.variable`` names.
+    values : numpy.ndarray
+        The sample table (one row per sample, SI).
+
+    Raises
+    ------
+    UserError
+        Naming how many samples are refused, and the first of them with its values and the
+        problem.
+    """
+    from flexjoint.build import specs
+
+    models = specs()
+    refused: list[tuple[int, str]] = []
+    for index, row in enumerate(values.tolist()):
+        sample = dict(zip(names, row))
+        problem = _sample_problem(scenario, infos, models, sample)
+        if problem:
+            refused.append((index, problem))
+    if refused:
+        index, problem = refused[0]
+        shown = ", ".join(f"{n} = {v!r}" for n, v in zip(names, values[index].tolist()))
+        raise UserError(f"{scenario.source}: {len(refused)} of {len(values)} samples are "
+                        f"refused (narrow the range); sample {index} ({shown}): {problem}")
+
+
+def _sample_problem(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
+                    models: Mapping[str, Any], sample: Mapping[str, float]) -> str:
+    """The first problem of one sample in any run ('' for none)."""
+    for run in scenario.runs:
+        for instance, info in infos[run.name].items():
+            spec = models.get(info.model_name)
+            if spec is None or spec.validate is None:
+                continue
+            given = {**run.parameters, **sample}
+            own = {k.partition(".")[2]: v for k, v in given.items()
+                   if k.partition(".")[0] == instance and k.partition(".")[2] in info.variables}
+            for problem in spec.validate({**info.start_values(), **own}):
+                return f"runs.{run.name}: {instance}.{problem.split(' ', 1)[0]}: {problem}"
+    return ""
 
 
 @dataclass(frozen=True)

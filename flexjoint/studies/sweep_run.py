@@ -82,8 +82,9 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     Raises
     ------
     UserError
-        A bad scenario, range or setting, or an output folder that holds files the tool did
-        not write, before anything runs.
+        A bad scenario, range or setting, a sample an FMU would refuse (an impossible value,
+        a plant outside its range of validity), or an output folder that holds files the tool
+        did not write, before anything runs.
 
     Examples
     --------
@@ -94,7 +95,13 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     """
     from flexjoint.scenarios.metrics import METRIC_NAMES
     from flexjoint.scenarios.runner import prepare
-    from flexjoint.studies.sweep import make_plan, nominal_value, sample_table, summarize
+    from flexjoint.studies.sweep import (
+        check_samples,
+        make_plan,
+        nominal_value,
+        sample_table,
+        summarize,
+    )
     from flexjoint.studies.sweep_outputs import write_sweep
 
     _check_settings(samples, seed, method, workers, [v.name for v in variations])
@@ -112,6 +119,7 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     names = [v.name for v in variations]
     nominals = [nominal_value(loaded, infos, name) for name in names]
     values = sample_table(variations, nominals, samples, seed, method)
+    check_samples(loaded, infos, names, values)
     plan = make_plan(loaded, infos, names, values, ordering)
     results = _execute(plan, workers, in_process, scheduler, on_sample or (lambda _: None))
     summary = summarize(plan, results, specs, variations, nominals, seed, method)

@@ -255,7 +255,8 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
     -------
     ndarray
         Row k holds the plant at ``t_k = k h`` and the command and gains computed at ``t_k``
-        (applied on ``[t_k, t_k + h)``; the last row repeats them).  The master records that
+        (applied on ``[t_k, t_k + h)``; the last row repeats them).  From a step the plant
+        discards (its result not finite) on, the rows are NaN.  The master records that
         command one row later, with the plant state it produced.
     """
     loop.reset()
@@ -270,6 +271,9 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
         if k < steps:
             seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
             out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
+            if out is None:  # the plant discarded the step: the run ends here, as NaN
+                rows += [(j * h, *[math.nan] * len(LOOP_RECORD)) for j in range(k, steps + 1)]
+                break
             e_a, gains = out.e_a, out.gains
         rows.append((k * h, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
     return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])

@@ -174,8 +174,9 @@ def robust_plants(variations: Sequence[Variation], cases: Sequence[TuningCase], 
     plants = [{split_name(v.name)[1]: float(x) for v, x in zip(variations, row)}
               for row in table]
     for plant in plants:
-        for problem in validate_plant(plant):
-            raise UserError(f"a sampled plant is impossible: {problem}")
+        for case in cases:  # the plant each case runs: its own parameters, the sample over them
+            for problem in validate_plant({**case.plant_params, **plant}):
+                raise UserError(f"a sampled plant is impossible: {problem}")
     return plants
 
 

@@ -78,13 +78,20 @@ class FlexibleJointLoop(TableSlave):
         whole = abs(n * self.control_period - step_size) <= _WHOLE * step_size
         return n if n >= 1 and whole else 0
 
-    def _advance(self, current_time: float, step_size: float) -> None:
+    def _advance(self, current_time: float, step_size: float) -> str | None:
+        loop = self._loop
+        plant, controller = loop.plant.state_list(), loop.state
         for _ in range(self._periods(step_size)):
-            out = self._loop.step(self.omega_ref, self.tau_d2, self.control_period)
+            out = loop.step(self.omega_ref, self.tau_d2, self.control_period)
+            if out is None:  # the whole communication step is discarded
+                loop.plant.load_state(plant)
+                loop.state = controller
+                return loop.plant.discarded
         self.e_a = out.e_a
         for name, value in zip(_GAINS, out.gains):
             setattr(self, name, value)
         self._store_plant()
+        return None
 
     def _store_plant(self) -> None:
         for name, value in zip(STATE_NAMES, self._loop.plant.z[:5].tolist()):
