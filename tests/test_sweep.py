@@ -260,6 +260,24 @@ def test_sweep_command_writes_table_samples_and_plots(fmu_dir: Path, tmp_path: P
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_a_metric_no_sample_reaches_gets_an_empty_panel_not_a_traceback(
+        fmu_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A motor 1e4 times too weak never reaches the setpoint: no run of any sample has a
+    rise or settling time, and the plots say so instead of failing."""
+    path = short_scenario(tmp_path)
+    out = tmp_path / "out"
+    status = main(["sweep", str(path), "--vary", "plant.Km=abs:1e-6:2e-6", "--samples", "2",
+                   "--in-process", "-o", str(out), "--fmu-dir", str(fmu_dir)])
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    summary = json.loads((out / "summary.json").read_text())
+    never = [run["metrics"]["settling_time_s"] for run in summary["runs"].values()]
+    assert all(m["median"] is None and m["never"] == 2 for m in never)
+    for png in ("boxplots.png", "scatter.png"):  # scatter.png: settling time, never reached
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "Traceback" not in captured.err
+
+
 @pytest.mark.parametrize("arguments, words", [
     (["--vary", "plant.K=2:1"],
      "--vary plant.K=2:1: the low end of the range of plant.K must not exceed the high end"),

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -140,11 +141,15 @@ def _box_plots(plt: Any, path: Path, plan: SweepPlan, results: Sequence[SampleRe
                                 squeeze=False)
     for axis, metric in zip(axes.flat, metrics):
         runs = [r for r in labels if _values(results, r, metric)]
-        axis.boxplot([_values(results, r, metric) for r in runs], whis=(5, 95),
-                     tick_labels=[labels[r] for r in runs], showfliers=True)
-        never = {r: len(results) - len(_values(results, r, metric)) for r in runs}
+        if runs:
+            axis.boxplot([_values(results, r, metric) for r in runs], whis=(5, 95),
+                         tick_labels=[labels[r] for r in runs], showfliers=True)
+        else:  # every run never reached it (or failed): nothing to draw, and it says so
+            _no_value(axis)
+        never = {r: len(results) - len(_values(results, r, metric)) for r in labels}
         note = ", ".join(f"{labels[r]}: {n}" for r, n in never.items() if n)
-        axis.set_title(metric + (f"\n(never: {note})" if note else ""), fontsize=9)
+        note = textwrap.fill(f"(never: {note})", 48) if note else ""
+        axis.set_title(f"{metric}\n{note}".strip(), fontsize=9)
         axis.grid(True, axis="y", alpha=0.3)
         axis.tick_params(axis="x", labelsize=8)
     for axis in list(axes.flat)[len(metrics):]:
@@ -155,22 +160,38 @@ def _box_plots(plt: Any, path: Path, plan: SweepPlan, results: Sequence[SampleRe
     plt.close(figure)
 
 
+def _no_value(axis: Any) -> None:
+    """Mark a panel that has nothing to draw: no sample gave the metric a finite value."""
+    axis.text(0.5, 0.5, "no sample has a finite value", ha="center", va="center",
+              transform=axis.transAxes, fontsize=9, color="0.4")
+    axis.set_xticks([])
+    axis.set_yticks([])
+
+
 def _scatter(plt: Any, path: Path, plan: SweepPlan, results: Sequence[SampleResult],
              metric: str, labels: dict[str, str]) -> None:
     figure, axes = plt.subplots(1, len(plan.names), figsize=(4.5 * len(plan.names), 3.6),
                                 squeeze=False)
+    drawn = False
     for column, (axis, name) in enumerate(zip(axes.flat, plan.names)):
         for run, label in labels.items():
-            points = [(plan.values[r.index][column], r.metrics[run][metric]) for r in results
-                      if r.metrics.get(run, {}).get(metric) is not None]
+            points = [(plan.values[r.index][column], value) for r in results
+                      for value in [r.metrics.get(run, {}).get(metric)]
+                      if value is not None and math.isfinite(value)]
             if points:
                 x, y = zip(*points)
                 axis.scatter(x, y, s=10, label=label, alpha=0.7)
+                drawn = True
         axis.set_xlabel(f"{name} (SI)")
         axis.set_ylabel(metric)
         axis.grid(True, alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
-    figure.suptitle(f"{plan.scenario.name}: {metric} against each varied parameter")
+    if drawn:
+        axes.flat[0].legend(fontsize=8)
+    else:
+        for axis in axes.flat:
+            _no_value(axis)
+    figure.suptitle(textwrap.fill(f"{plan.scenario.name}: {metric} against each varied "
+                                  f"parameter", 24 + 40 * len(plan.names)), fontsize=11)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
