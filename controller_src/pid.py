@@ -40,6 +40,7 @@ __all__ = [
     "PidState",
     "error_rate",
     "pid_law",
+    "rate_filter_gain",
     "speed_error",
     "validate_parameters",
 ]
@@ -138,8 +139,25 @@ def error_rate(state: PidState, e: float, *, h: float, tau_de: float = 0.0) -> f
     raw = (e - state.e_prev) / h
     if tau_de <= 0.0:
         return raw
-    alpha = -math.expm1(-h / tau_de)
-    return state.de_filt + alpha * (raw - state.de_filt)
+    return state.de_filt + rate_filter_gain(h, tau_de) * (raw - state.de_filt)
+
+
+def rate_filter_gain(h: float, tau_de: float) -> float:
+    """``alpha = 1 - exp(-h/tau_de)``: the rate filter's exact discretisation over a step.
+
+    Parameters
+    ----------
+    h : float
+        Communication step (s), > 0.
+    tau_de : float
+        Filter time constant (s), > 0.
+
+    Returns
+    -------
+    float
+        The weight of the new raw rate in :func:`error_rate`'s filtered rate.
+    """
+    return -math.expm1(-h / tau_de)
 
 
 def pid_law(state: PidState, e: float, de: float, h: float, Kp: float, Ki: float, Kd: float,

@@ -1,0 +1,250 @@
+"""The plant core for many lanes at once: the common step as one numpy product, events per lane.
+
+:class:`PlantLanes` holds ``N`` plants, each its own
+:class:`~flexjoint.fmu.plant.core.PlantIntegrator` (its own parameters, matrices and
+cache).  A step of the core (:meth:`PlantIntegrator.step`) first decides each joint's
+friction mode, then applies one matrix per (stuck pattern, step size) to ``z = [x, e_a,
+tau_d2, F1, F2]``: the state at the end of the step and the stick-slip guards at both ends.
+Only a step in which a guard crosses zero or comes within reach of it pays for event
+location.  Here that common step is taken by every lane at once, with the core's own
+numbers:
+
+* the modes are decided for all lanes as the core decides them (a moving joint slides its
+  way; a joint at rest sticks unless the torque on it, the core's torque rows applied to
+  ``z``, exceeds its friction);
+* each lane's matrix is the core's (:meth:`PlantIntegrator._step_matrix`, from its cache),
+  and one stacked matrix product applies every lane's to its ``z``: numpy hands each lane to
+  the same BLAS routine, with the same shapes, as the core's ``dot``, so each lane's rows are
+  the core's to the bit;
+* the core's test (:meth:`PlantIntegrator._needs_event_search`, a guard crossed or within
+  reach) is made for all lanes at once, with the same comparisons;
+* the lanes that need an event search take the step with events together
+  (:func:`flexjoint.batch.events.step_with_events`: the core's event location for all of
+  them at once, the same numbers); when they are few (below :data:`GROUP_MIN`), and for a
+  lane whose result is not finite or whose step is longer than its integrator takes without
+  a search, each lane's own integrator takes the step (:meth:`~PlantIntegrator.step`, from
+  the lane's state): the very code of the plant FMU.
+
+So each lane is the core's step, bit for bit.  Nothing is summed across lanes, so a lane's
+result does not depend on the other lanes in the batch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from flexjoint.batch.events import step_with_events
+from flexjoint.fmu.plant import core
+from flexjoint.fmu.plant.core import PlantIntegrator, build_model
+
+__all__ = ["GROUP_MIN", "PlantLanes", "finite_sum", "needs_search"]
+
+GROUP_MIN = 8
+"""The fewest lanes whose event steps :func:`~flexjoint.batch.events.step_with_events` takes
+together; fewer are stepped one by one by their integrators (the same numbers, and below
+this count a stack of matrices costs more than the matrices one by one)."""
+
+_JOINTS = (0, 1)
+_OMEGA = list(core._OMEGA)
+# rows of the core's step matrix, per joint: guard quantities of a sliding and a stuck joint
+_SLIDING = {"start": [core._OMEGA_0 + j for j in _JOINTS], "end": _OMEGA,
+            "slope_start": [core._RATE_0 + j for j in _JOINTS],
+            "slope_end": [core._RATE_END + j for j in _JOINTS]}
+_STUCK = {"start": [core._TORQUE_0 + j for j in _JOINTS],
+          "end": [core._TORQUE_END + j for j in _JOINTS],
+          "slope_start": [core._TORQUE_RATE_0 + j for j in _JOINTS],
+          "slope_end": [core._TORQUE_RATE_END + j for j in _JOINTS]}
+
+
+class PlantLanes:
+    """``N >= 2`` plants stepped together; see the module docstring.
+
+    Parameters
+    ----------
+    params : sequence of mappings
+        Each lane's plant parameters (SI, defaults filled in), already valid
+        (:func:`flexjoint.fmu.plant.parameters.validate`).
+    h : float
+        The communication step (s) of every step.
+
+    Attributes
+    ----------
+    z : ndarray (N, 9)
+        Row ``l`` is lane ``l``'s ``z``: the state ``x`` (columns 0-4), then the inputs of
+        the last step.
+    discarded : dict
+        Lane -> why its integrator discarded a step (the state is then left as it was).
+    event_steps : list of int
+        Since the last :meth:`reset`: lane-steps taken with events together
+        (:func:`~flexjoint.batch.events.step_with_events`), and by the lanes' integrators.
+    """
+
+    def __init__(self, params: Sequence[Mapping[str, float]], h: float) -> None:
+        self.n = n = len(params)
+        if n < 2:
+            raise ValueError("a batch has two lanes or more")
+        self.h = h
+        self.integrators = [PlantIntegrator(build_model(p)) for p in params]
+        self.friction = np.array([i.model.friction for i in self.integrators])  # (N, 2)
+        self.minus_friction = -self.friction
+        self.frictional = self.friction > 0.0
+        self.all_frictional = bool(self.frictional.all())
+        self.free = ~self.frictional
+        self.alone = np.array([h > getattr(i, "_trusted_span", math.inf)
+                               for i in self.integrators])
+        self.any_alone = bool(self.alone.any())
+        self.torque = np.array([i._torque_z for i in self.integrators])  # (N, 2, 9)
+        self.q = np.zeros((n, 23, 9))  # lane l's step matrix of its current stuck pattern
+        self.spread: dict[tuple[int, bool, bool], bool] = {}  # the core balances the mode
+        self._z = np.zeros((n, 9, 1))
+        self._rows = np.empty((n, 23, 1))
+        self.reset()
+
+    def reset(self) -> None:
+        """Every lane at rest (its integrator's :meth:`reset`)."""
+        for integrator in self.integrators:
+            integrator.reset()
+        self._z[:] = 0.0
+        self.z = self._z[:, :, 0]
+        self.pattern = np.full(self.n, -1)
+        self.sliding = False  # every joint of every lane slides (pattern 0 everywhere)
+        self.discarded: dict[int, str] = {}
+        self.event_steps = [0, 0]  # lane-steps with events taken together, and one by one
+
+    def step(self, e_a: np.ndarray, tau_d2: np.ndarray, live: np.ndarray | None = None
+             ) -> np.ndarray:
+        """Advance every lane by ``h`` with its ``e_a`` and ``tau_d2`` held.
+
+        Parameters
+        ----------
+        e_a, tau_d2 : ndarray (N,) or (1,)
+            The held inputs (one value for all lanes when of shape (1,)).
+        live : ndarray of bool (N,), optional
+            Lanes still running; the others are not stepped (their state stays).
+
+        Returns
+        -------
+        ndarray of int
+            The lanes whose step was discarded now (state left as it was; the reason in
+            :attr:`discarded`).
+        """
+        z = self.z
+        z[:, 5] = e_a
+        z[:, 6] = tau_d2
+        omega = z[:, _OMEGA]
+        if self.sliding and (omega != 0.0).all():
+            modes = np.where(omega > 0.0, 1.0, -1.0)
+        else:
+            modes = self._modes(omega)
+        np.multiply(self.minus_friction, modes, out=z[:, 7:9])
+        rows = np.matmul(self.q, self._z, out=self._rows)[:, :, 0]
+        search = needs_search(rows, modes, self.friction, self.frictional, self.h)
+        alone = ~finite_sum(rows[:, :5])
+        if self.any_alone:
+            alone |= self.alone
+        if live is not None:
+            search &= live
+            alone &= live
+        search &= ~alone
+        grouped = np.flatnonzero(search) if search.any() else None
+        lanes = np.flatnonzero(alone).tolist() if alone.any() else []
+        if grouped is not None and len(grouped) < GROUP_MIN:  # cheaper one by one
+            lanes += grouped.tolist()
+            grouped = None
+        if grouped is not None:
+            ends, refused = step_with_events(self, grouped, z[grouped], modes[grouped],
+                                             rows[grouped], self.h)
+            lanes += grouped[refused].tolist()
+            self.event_steps[0] += len(grouped)
+        before = z[lanes, :5].tolist() if lanes else []
+        if live is None:
+            z[:, :5] = rows[:, :5]
+        else:
+            np.copyto(z[:, :5], rows[:, :5], where=live[:, None])
+        if grouped is not None:
+            z[grouped] = ends
+        refused = []
+        self.event_steps[1] += len(lanes)
+        for lane, x in zip(lanes, before):
+            integrator = self.integrators[lane]
+            integrator.load_state(x)
+            if integrator.step(float(z[lane, 5]), float(z[lane, 6]), self.h) is not False:
+                z[lane] = integrator.z
+            else:
+                z[lane, :5] = x
+                self.discarded[lane] = integrator.discarded
+                refused.append(lane)
+        return np.array(refused, dtype=np.intp)
+
+    def _modes(self, omega: np.ndarray) -> np.ndarray:
+        """Each joint's friction mode (N, 2), the inputs of the step in
+        ``z``: the core's ``_resolve_modes`` (a moving joint slides its way, a joint at rest
+        sticks unless the torque on it exceeds its friction; one without friction slides,
+        mode 1).  A lane whose stuck pattern changed gets the core's matrix of the new one."""
+        moving = omega != 0.0
+        modes = np.where(omega > 0.0, 1.0, -1.0)
+        if not moving.all():
+            torque = np.matmul(self.torque, self._z)[:, :, 0]
+            at_rest = np.where(np.abs(torque) <= self.friction, 0.0,
+                               np.where(torque > 0.0, 1.0, -1.0))
+            modes = np.where(moving, modes, at_rest)
+        if not self.all_frictional:
+            modes = np.where(self.free, 1.0, modes)
+        stuck = modes == 0.0
+        pattern = stuck[:, 0] + 2 * stuck[:, 1]
+        for lane in np.flatnonzero(pattern != self.pattern).tolist():
+            integrator = self.integrators[lane]
+            integrator.modes = [0 if s else 1 for s in stuck[lane].tolist()]
+            self.q[lane] = integrator._step_matrix(self.h, cache=True)
+        self.pattern = pattern
+        self.sliding = self.all_frictional and not pattern.any()
+        return modes
+
+
+def needs_search(rows: np.ndarray, modes: np.ndarray, friction: np.ndarray,
+                 frictional: np.ndarray, t: float | np.ndarray) -> np.ndarray:
+    """The lanes for which :meth:`PlantIntegrator._needs_event_search` holds, with its
+    comparisons: a sliding joint's ``g1 = m omega(t) <= 0`` or a stuck one's ``f - |torque|
+    < 0`` at either end, or the smaller guard below its larger slope times ``t``.
+
+    Parameters
+    ----------
+    rows : ndarray (L, 23)
+        Each lane's step matrix applied to its ``z``.
+    modes, friction, frictional : ndarray (L, 2)
+        Each joint's mode (+-1 sliding, 0 stuck), friction torque and whether it has any.
+    t : float or ndarray (L, 1)
+        The time the rows reach.
+
+    Returns
+    -------
+    ndarray of bool (L,)
+    """
+    stuck = modes == 0.0
+    if not stuck.any():
+        g0, g1 = modes * rows[:, _SLIDING["start"]], modes * rows[:, _SLIDING["end"]]
+        a, b = rows[:, _SLIDING["slope_start"]], rows[:, _SLIDING["slope_end"]]
+        crossed = g1 <= 0.0
+    else:
+        g0 = np.where(stuck, friction - np.abs(rows[:, _STUCK["start"]]),
+                      modes * rows[:, _SLIDING["start"]])
+        g1 = np.where(stuck, friction - np.abs(rows[:, _STUCK["end"]]),
+                      modes * rows[:, _SLIDING["end"]])
+        a = np.where(stuck, rows[:, _STUCK["slope_start"]], rows[:, _SLIDING["slope_start"]])
+        b = np.where(stuck, rows[:, _STUCK["slope_end"]], rows[:, _SLIDING["slope_end"]])
+        crossed = np.where(stuck, (g1 < 0.0) | (g0 < 0.0), g1 <= 0.0)
+    slope = np.maximum(np.abs(a), np.abs(b))
+    near = (crossed | (np.minimum(g0, g1) < slope * t)) & frictional
+    return near[:, 0] | near[:, 1]
+
+
+def finite_sum(x: np.ndarray) -> np.ndarray:
+    """Whether ``x[:, 0] + x[:, 1] + ...`` (added left to right, as the core's finiteness
+    check adds the state) is finite, for each row."""
+    total = x[:, 0].copy()
+    for column in range(1, x.shape[1]):
+        total += x[:, column]
+    return np.isfinite(total)
