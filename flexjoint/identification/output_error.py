@@ -203,8 +203,12 @@ def weighted_residuals(model_speeds: np.ndarray, record: Record, weights: np.nda
     weights : ndarray (2,)
         Weight of each speed.
     smooth : int
-        The moving average order: for encoder data (``speeds="difference"``) the first
-        ``smooth`` errors of each speed lose their mean.
+        The moving mean's order.  The first rows average fewer speeds (``m`` of them); their
+        errors are scaled by ``m / smooth``, to sums over ``smooth`` samples with zeros before
+        the start: for count differences that gives them the noise of the other rows (the
+        mean of ``m`` differences errs by ``1/m`` of a count), and the first difference an
+        equal share of each.  For encoder data (``speeds="difference"``) the first ``smooth``
+        errors of each speed then lose their mean.
     speeds : str
         The speed convention (:data:`flexjoint.identification.model.SPEEDS`).
 
@@ -214,6 +218,8 @@ def weighted_residuals(model_speeds: np.ndarray, record: Record, weights: np.nda
         Rows 1.. of both speeds, interleaved (sample k: 2k, 2k + 1).
     """
     error = model_speeds[1:] - record.speeds[1:]
+    averaged = np.arange(1, len(error) + 1) + (1 if speeds == "instantaneous" else 0)
+    error *= (np.minimum(averaged, smooth) / smooth)[:, None]
     if speeds == "difference":
         error[:smooth] -= error[:smooth].mean(axis=0)
     return (error * weights).reshape(-1)
