@@ -1,8 +1,8 @@
 """The encoder FMU EncoderSpeed: a hand-computed count sequence, and flexjoint experiment's record.
 
 The FMU's output after ``fmi2DoStep(t_k, h)`` is the estimate from the counts up to ``t_k``
-(the issue's formula, no further step of delay); ``flexjoint experiment``'s speed columns are
-what two of these FMUs give on the same plant run.
+(the formula of docs/fmus.md, no further step of delay); ``flexjoint experiment``'s speed
+columns are what two of these FMUs give on the same plant run.
 """
 
 from __future__ import annotations
