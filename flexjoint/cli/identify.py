@@ -60,8 +60,9 @@ def _add_experiment(subparsers: Any) -> None:
         description="Run the identification test on the plant FMU (from rest, a constant "
                     "voltage or a sequence of levels) and measure it as the rig does: "
                     "encoder I on the motor shaft, encoder II on joint II, speeds from count "
-                    "differences, a causal moving average (the paper's smoothing of order 4). "
-                    "Writes the CSV time, e_a, omega1, omega2.")
+                    "differences, a causal moving mean (the paper's smoothing of order 4): the "
+                    "model of the EncoderSpeed FMU, whose output on the same plant run the "
+                    "record's speeds are. Writes the CSV time, e_a, omega1, omega2.")
     exp.add_argument("-o", "--output", type=Path, default=Path("results/experiment.csv"),
                      help="the CSV to write (default: results/experiment.csv)")
     exp.add_argument("--voltage", type=float, default=22.0, help="constant voltage, V "
@@ -74,8 +75,8 @@ def _add_experiment(subparsers: Any) -> None:
     exp.add_argument("--duration", type=float, default=10.0, help="s (default 10)")
     exp.add_argument("--step", type=float, default=0.005, help="sample period, s (default 0.005)")
     exp.add_argument("--smooth", type=int, default=4, metavar="N",
-                     help="order of the causal moving average on the speeds (default 4; "
-                          "1: none)")
+                     help="order of the causal moving mean on the speeds, the mean of the "
+                          "last N (of fewer while fewer exist; default 4; 1: none)")
     exp.add_argument("--no-quantize", action="store_true",
                      help="ideal encoders: angles not rounded to whole counts")
     exp.add_argument("--noise", type=float, default=0.0, metavar="STD",
