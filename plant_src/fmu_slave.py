@@ -12,10 +12,11 @@ from .parameters import validate
 from .variables import DESCRIPTION, START_VALUES, VARIABLES
 
 MAX_STEP_SIZE = 1e5
-"""The longest ``doStep`` (s, about 28 h) the plant takes.  The range of validity's bound on
-the plant's fastest rate (``parameters.MAX_RATE``) holds the exact step's squarings within
-float64's range for steps up to this length; with friction, a step is also at most
-``PlantIntegrator.max_step`` (a million pieces of one period of the fastest swing)."""
+"""The longest ``doStep`` (s, about 28 h) the plant takes.  Over one step of 1e5 s, 22 V from
+rest, the defaults are exact to 7e-14 (against the 60-digit solution), over 1e9 s only to
+1e-5; and the bound on the plant's fastest rate (``parameters.MAX_RATE``) counts on it.  With
+friction a step is also at most ``PlantIntegrator.max_step`` (a million pieces of one period
+of the fastest swing)."""
 
 
 class FlexibleJointPlant(TableSlave):

@@ -67,18 +67,18 @@ MAX_SPRING_FREQUENCY = 1e5
 """rad/s: the highest natural frequency of the torsion spring, ``sqrt(K (1/J_I + 1/J2))``.
 
 The spring's torque is ``K (theta1 - theta2)``, and float64 angles resolve that twist only
-to about 1e-16 of the angles themselves: the rounding of the angles shakes the spring's mode,
-and the speeds drift from the exact solution by about ``1e-15 * w * theta`` relative (``w``
-the spring's natural frequency, ``theta`` the angle turned).  At 1e5 rad/s that is 1e-6 after
-1e4 rad of rotation (28 minutes at the default's 47 rad/s take 8e4 rad: 1e-5); with the
-defaults' 9.75 rad/s, 1e-6 takes 1e9 rad.  A stiffer spring is, for any use of this model,
-a rigid joint: the bound twists it by less than its torque over 1.9e5 N.m/rad."""
+to about 1e-16 of the angles themselves: their rounding shakes the spring's mode, and the
+speeds' error grows with the angle turned, by about 3e-14 of the speed per radian with the
+defaults (9.75 rad/s), 1e-12 per radian at 1e3 to 1e4 rad/s and 8e-12 per radian at this
+bound (1e-6 after 1e5 rad).  A stiffer spring is, for this model, a rigid joint: at the
+bound, with the default inertias (``K = 1.92e5 N.m/rad``), 1 N.m twists it by 5e-6 rad."""
 
 MAX_RATE = 1e100
 """1/s: the fastest rate of eq. (10) (:func:`fastest_rate`).  The exact step squares its
-matrix exponential about ``log2(rate * h)`` times; up to about 1e190 the slow modes keep
-their digits (tested to 1e-14), beyond, the scaled matrix leaves float64's exponent range.
-1e100 leaves that margin for the longest step the plant takes (1e5 s)."""
+matrix exponential about ``log2(rate * h)`` times and carries the slow modes' increments
+scaled by ``2**-squarings``; with this bound and steps up to 1e5 s that scale stays above
+1e-106, so slow rates down to 1e-200 1/s remain normal floats.  (A fast mode settled within
+the step costs no accuracy below it: an armature of 1e-250 H is exact to 1e-15 at 5 ms.)"""
 
 
 def joint_one_inertia(p: Mapping[str, float]) -> float:

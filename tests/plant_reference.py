@@ -23,8 +23,17 @@ import numpy as np
 from flexjoint.fmu.plant.parameters import DEFAULTS
 from scipy.integrate import solve_ivp
 
-__all__ = ["digits", "finite", "friction_reference", "issue_inputs", "linear_reference",
-           "log_uniform_set", "parameters", "relative_errors", "stick_slip_inputs"]
+__all__ = [
+    "digits",
+    "finite",
+    "friction_reference",
+    "linear_reference",
+    "log_uniform_set",
+    "parameters",
+    "relative_errors",
+    "stick_slip_inputs",
+    "voltage_step",
+]
 
 EPS = 2.0**-52
 
@@ -245,8 +254,8 @@ def _guards(p: Mapping[str, float], modes: Sequence[int], tau: float) -> list[_G
     return guards
 
 
-def issue_inputs(steps: int, voltage: float) -> tuple[list[float], list[float]]:
-    """A constant voltage from rest, no disturbance: the issue's 22 V test."""
+def voltage_step(steps: int, voltage: float) -> tuple[list[float], list[float]]:
+    """A constant voltage from rest, no disturbance (the open-loop test of 22 V)."""
     return [voltage] * steps, [0.0] * steps
 
 

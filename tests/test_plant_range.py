@@ -29,12 +29,12 @@ from flexjoint.fmu.plant.parameters import (
 from fmpy.fmi1 import FMICallException
 from plant_reference import (
     friction_reference,
-    issue_inputs,
     linear_reference,
     log_uniform_set,
     parameters,
     relative_errors,
     stick_slip_inputs,
+    voltage_step,
 )
 
 from flexjoint.cosim.fmi_host import ExtractedFmu
@@ -42,7 +42,7 @@ from flexjoint.fmu.loop.closed_loop import ClosedLoop
 
 SEED = int(os.environ.get("FLEXJOINT_RANGE_SEED", "20261215"))
 H = 0.005
-STEPS = 200  # 1 s at 5 ms: the issue's test
+STEPS = 200  # 1 s at 5 ms, from rest
 FRICTION_STEPS = 120  # 0.6 s at 5 ms: breakaway, sticking, reversal
 TOLERANCE = 1e-6
 LINEAR = [name for name in DEFAULTS if name not in ("f1", "f2")]
@@ -113,7 +113,7 @@ def linear_core_property(kind: int, count: int, name: str) -> None:
             check_refusal(problems, over, label)
             tally.add(None)
             continue
-        e_a, tau = issue_inputs(STEPS, 22.0)
+        e_a, tau = voltage_step(STEPS, 22.0)
         errors = relative_errors(core_run(p, e_a, tau), linear_reference(p, e_a, tau, H), p, e_a)
         assert np.max(errors) <= TOLERANCE, (label, over, dict(zip(STATES, errors)))
         tally.add(float(np.max(errors)))
@@ -188,9 +188,27 @@ def test_the_spring_bound_is_sharp():
     assert f"must be at most {edge:.3g} N.m/rad" in validate({"K": 1.01 * edge})[0]
     p = parameters({"K": 0.99 * edge, "f1": 0.0, "f2": 0.0})
     assert validate(p) == []
-    e_a, tau = issue_inputs(STEPS, 22.0)
+    e_a, tau = voltage_step(STEPS, 22.0)
     errors = relative_errors(core_run(p, e_a, tau), linear_reference(p, e_a, tau, H), p, e_a)
     assert np.max(errors) <= TOLERANCE, dict(zip(STATES, errors))
+
+
+def test_at_the_spring_bound_the_speeds_hold_over_1e4_radians():
+    """The drift the bound on the spring allows (docs/model.md): from angles of 1e4 rad,
+    which float64 resolves to 2e-12 rad, the speeds stay within 1e-6 of the exact solution
+    (a rigid turn of both joints changes nothing else in it)."""
+    inertia = 1.0 / joint_one_inertia(parameters()) + 1.0 / DEFAULTS["J2"].value
+    p = parameters({"K": MAX_SPRING_FREQUENCY**2 / inertia, "f1": 0.0, "f2": 0.0})
+    e_a, tau = voltage_step(STEPS, 22.0)
+    plant = PlantIntegrator(build_model(p))
+    plant.load_state([1e4, 0.0, 1e4, 0.0, 0.0])
+    rows = []
+    for u, t in zip(e_a, tau):
+        assert plant.step(u, t, H)
+        rows.append(plant.state_list())
+    turned = np.array(rows) - np.array([1e4, 0.0, 1e4, 0.0, 0.0])
+    errors = relative_errors(turned, linear_reference(p, e_a, tau, H), p, e_a)
+    assert max(errors[1], errors[3]) <= TOLERANCE, dict(zip(STATES, errors))
 
 
 def test_a_fast_mode_settled_within_the_step_is_exact():
@@ -199,13 +217,13 @@ def test_a_fast_mode_settled_within_the_step_is_exact():
     for ell in (1e-30, 2.32e-100 * 1.01):
         p = parameters({"L": ell, "f1": 0.0, "f2": 0.0})
         assert validate(p) == []
-        e_a, tau = issue_inputs(40, 22.0)
+        e_a, tau = voltage_step(40, 22.0)
         errors = relative_errors(core_run(p, e_a, tau), linear_reference(p, e_a, tau, H),
                                  p, e_a)
         assert np.max(errors) <= 1e-13, (ell, dict(zip(STATES, errors)))
 
 
-# --- the plant FMU: the issue's four cases --------------------------------------------------
+# --- the plant FMU: a spring far too stiff, an inductance far too small --------------------
 
 @pytest.mark.parametrize(("overrides", "refused"), [
     ({"K": 1e30}, "K = 1e+30 must be at most 1.92e+05 N.m/rad"),
@@ -213,7 +231,7 @@ def test_a_fast_mode_settled_within_the_step_is_exact():
     ({"L": 0.24e-3 * 1e-12}, None),
     ({"K": 0.00183 * 1e12}, "K = 1830000000.0 must be at most 1.92e+05 N.m/rad"),
 ], ids=["K=1e30", "L=1e-30", "L=1e-12*default", "K=1e12*default"])
-def test_the_issue_cases_through_the_plant_fmu(fmu_dir, overrides, refused):
+def test_extreme_stiffness_and_inductance_through_the_plant_fmu(fmu_dir, overrides, refused):
     """Linear plant, 22 V from rest for 1 s at 5 ms: refused at initialization, every step
     discarded, or equal to the 60-digit solution; never a wrong value with fmi2OK."""
     p = parameters({**overrides, "f1": 0.0, "f2": 0.0})
@@ -231,7 +249,7 @@ def test_the_issue_cases_through_the_plant_fmu(fmu_dir, overrides, refused):
                 inst.do_step(H)
                 rows.append(inst.get(STATES))
             assert inst.errors() == []
-            e_a, tau = issue_inputs(STEPS, 22.0)
+            e_a, tau = voltage_step(STEPS, 22.0)
             errors = relative_errors(np.array(rows), linear_reference(p, e_a, tau, H), p, e_a)
             assert np.max(errors) <= 1e-12, dict(zip(STATES, errors))
         inst.free()
