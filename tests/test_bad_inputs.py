@@ -356,6 +356,15 @@ def _output_folder_holds_a_users_file(tmp: Path, fmus: Path) -> list[str]:
     return ["run", str(_small_scenario(tmp)), "-o", str(tmp / "out"), "--fmu-dir", str(fmus)]
 
 
+def _sweep_fmu_by_path(tmp: Path, fmus: Path) -> list[str]:
+    path = tmp / "by_path.toml"
+    text = (ROOT / "scenarios" / "fig8_step.toml").read_text()
+    path.write_text(text.replace('plant = "FlexibleJointPlant"',
+                                 f'plant = "{fmus / "FlexibleJointPlant.fmu"}"'))
+    return ["sweep", str(path), "--samples", "2", "--in-process", "-o", str(tmp / "out"),
+            "--fmu-dir", str(fmus), "--vary", "plant.K=0.7:1.3", "--engine", "batch"]
+
+
 def _sweep_into_a_users_folder(tmp: Path, fmus: Path) -> list[str]:
     (tmp / "notes.md").write_text("the user's")
     return [*_sweep("--vary", "plant.K=0.9:1.1")(tmp, fmus), "-o", str(tmp)]
@@ -452,6 +461,21 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
     "cli-tune-robust-not-a-plant-parameter": (
         _tune("--robust", "--vary", "controller.Kp0=0.5:2"), 2,
         ("controller.Kp0=0.5:2: tuning varies plant parameters",)),
+    "cli-sweep-batch-fmu-by-path": (
+        _sweep_fmu_by_path, 2,
+        ("by_path.toml: runs.fuzzy_pid: fmus.plant = '", ("FlexibleJointPlant.fmu': an FMU given "
+         "by path (the batch engine runs the model cores, not FMU files)"))),
+    "cli-sweep-batch-instance-not-modelled": (
+        _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", scenario="fig10_rig.toml"), 2,
+        (("fig10_rig.toml: runs.fuzzy_pid: fmus.enc1 = 'EncoderSpeed': an instance the batch "
+         "engine does not model"),)),
+    "cli-sweep-batch-jacobi": (
+        _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", "--ordering", "jacobi"), 2,
+        (("fig8_step.toml: ordering: the jacobi ordering (the batch engine steps the loop in "
+         "gauss-seidel order)"),)),
+    "cli-sweep-batch-chunk-0": (
+        _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", "--chunk", "0"), 2,
+        ("batch chunk 0: the samples of a batch must be >= 1",)),
     "cli-output-folder-is-a-file": (_output_folder_is_a_file, 2,
                                     ("flexjoint run: error: ", "out.toml: File exists")),
     "cli-output-folder-holds-a-users-file": (

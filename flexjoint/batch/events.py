@@ -33,7 +33,7 @@ __all__ = ["expm_lanes", "step_with_events"]
 _OMEGA = list(core._OMEGA)
 
 
-def expm_lanes(matrices: np.ndarray) -> np.ndarray:
+def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
     """:func:`flexjoint.fmu.plant.expm.expm` (without a given scaling) of each matrix of a
     stack (L, n, n).
 
@@ -41,14 +41,14 @@ def expm_lanes(matrices: np.ndarray) -> np.ndarray:
     squarings; a matrix that needs more than ``PLAIN_SQUARINGS`` takes the core's function
     itself (balanced).
     """
-    norms = np.max(np.sum(np.abs(matrices), axis=1), axis=1)  # the 1-norm, as expm sums it
-    counts = _squarings(norms)
+    if counts is None:  # the squarings of each 1-norm, the sum over rows as expm sums it
+        counts = _squarings(np.max(np.sum(np.abs(matrices), axis=1), axis=1))
     result = np.empty_like(matrices)
     special = counts > expm.PLAIN_SQUARINGS
     for lane in np.flatnonzero(special).tolist():
         result[lane] = expm.expm(matrices[lane])
-    plain = np.flatnonzero(~special)
-    if plain.size:
+    plain = np.flatnonzero(~special) if special.any() else slice(None)
+    if not special.all():
         counts = counts[plain]
         scaled = matrices[plain] / (2.0 ** counts)[:, None, None]
         u, v = _pade13_parts(scaled)
@@ -92,27 +92,21 @@ def _pade13_parts(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class _Lanes:
     """The lanes of one event step: their plants' data, state, modes and time left."""
 
-    def __init__(self, plants, lanes: np.ndarray, z: np.ndarray, modes: np.ndarray) -> None:
+    def __init__(self, plants: PlantLanes, lanes: np.ndarray, z: np.ndarray,
+                 modes: np.ndarray) -> None:
         self.plants = plants
         self.index = lanes
         self.integrators = [plants.integrators[lane] for lane in lanes.tolist()]
-        self.ab = np.array([i._ab for i in self.integrators])  # (L, 5, 9)
         self.torque_z = plants.torque[lanes]  # (L, 2, 9)
         self.friction = plants.friction[lanes]
         self.frictional = plants.frictional[lanes]
         self.z = z.copy()  # (L, 9)
         self.modes = modes.copy()  # (L, 2)
-        self._spread = plants.spread  # (lane, stuck1, stuck2) -> the core balances it
 
-    def mode_ab(self, rows: np.ndarray) -> np.ndarray:
-        """``[A | B]`` of each lane's mode (:meth:`_exact_matrices`): a stuck joint's angle
-        and speed rows zeroed."""
-        ab = self.ab[rows].copy()
+    def patterns(self, rows: np.ndarray) -> np.ndarray:
+        """Each lane's stuck pattern (joint I stuck: 1, joint II stuck: 2)."""
         stuck = self.modes[rows] == 0.0
-        for j, (theta, omega) in enumerate(zip(core._THETA, core._OMEGA)):
-            ab[stuck[:, j], theta, :] = 0.0
-            ab[stuck[:, j], omega, :] = 0.0
-        return ab
+        return stuck[:, 0] + 2 * stuck[:, 1]
 
     def exact(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_exact_matrices` of each lane's mode over its ``t``: ``[Phi | Gamma]``
@@ -123,68 +117,86 @@ class _Lanes:
         balancing spreads the states far, or the matrix needs many squarings) takes its
         integrator's own :meth:`_exact_matrices`.
         """
-        ab = self.mode_ab(rows)
+        patterns = self.patterns(rows)
+        lanes = self.index[rows]
+        ab = self.plants.mode_ab[lanes, patterns]
         augmented = np.zeros((len(rows), 9, 9))
-        augmented[:, :5, :] = ab * t[:, None, None]
-        stuck = self.modes[rows] == 0.0
+        np.multiply(ab, t[:, None, None], out=augmented[:, :5, :])
         norms = np.max(np.sum(np.abs(augmented), axis=1), axis=1)
-        balanced = (_squarings(norms) > expm.PLAIN_SQUARINGS) | self.spread(rows, stuck)
-        pg = np.empty((len(rows), 5, 9))
-        plain = np.flatnonzero(~balanced)
-        if plain.size:
-            pg[plain] = expm_lanes(augmented[plain])[:, :5, :]
-            for j, omega in enumerate(_OMEGA):
-                held = plain[stuck[plain, j]]
+        counts = _squarings(norms)
+        balanced = (counts > expm.PLAIN_SQUARINGS) | self.plants.spreads(lanes, patterns)
+        if not balanced.any():
+            pg = expm_lanes(augmented, counts)[:, :5, :]
+            plain = None
+        else:
+            pg = np.empty((len(rows), 5, 9))
+            plain = np.flatnonzero(~balanced)
+            if plain.size:
+                pg[plain] = expm_lanes(augmented[plain], counts[plain])[:, :5, :]
+        for j, omega in enumerate(_OMEGA):
+            held = patterns & (1 << j) != 0
+            if plain is not None:
+                held &= ~balanced
+            if held.any():
                 pg[held, omega, :] = 0.0
                 pg[held, omega, omega] = 1.0
-        for k in np.flatnonzero(balanced).tolist():
-            integrator = self.integrators[rows[k]]
-            pg[k] = integrator._exact_matrices(bool(stuck[k, 0]), bool(stuck[k, 1]),
-                                               float(t[k]))[0]
+        if plain is not None:
+            stuck = self.modes[rows] == 0.0
+            for k in np.flatnonzero(balanced).tolist():
+                integrator = self.integrators[rows[k]]
+                pg[k] = integrator._exact_matrices(bool(stuck[k, 0]), bool(stuck[k, 1]),
+                                                   float(t[k]))[0]
         return pg, ab
 
-    def spread(self, rows: np.ndarray, stuck: np.ndarray) -> np.ndarray:
-        """Whether the core balances each lane's mode whatever the step (its balancing
-        spreads the states beyond ``PLAIN_SPREAD``): its integrator's ``_scaling``."""
-        out = np.empty(len(rows), dtype=bool)
-        for k, (lane, (s1, s2)) in enumerate(zip(rows.tolist(), stuck.tolist())):
-            key = (self.index[lane], s1, s2)
-            if key not in self._spread:
-                integrator = self.integrators[lane]
-                augmented = np.zeros((9, 9))
-                augmented[:5, :] = self.mode_ab(np.array([lane]))[0]
-                self._spread[key] = integrator._scaling(s1, s2, augmented)[1]
-            out[k] = self._spread[key]
-        return out
-
-    def propagate(self, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Each lane's state after ``t`` in its current mode, from its ``z``."""
+    def propagate(self, rows: np.ndarray, t: np.ndarray, z: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """Each lane's state after ``t`` in its current mode, from its ``z`` (or ``z``)."""
         pg, _ = self.exact(rows, t)
-        return np.matmul(pg, self.z[rows][:, :, None])[:, :, 0]
+        start = self.z[rows] if z is None else z
+        return np.matmul(pg, start[:, :, None])[:, :, 0]
 
-    def torques(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def torques(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
+                ) -> np.ndarray:
         """The torque on each joint at state ``x`` (inputs from ``z``), as ``_crossed``."""
         tz = self.torque_z[rows]
-        return (np.matmul(tz[:, :, :5], x[:, :, None])
-                + np.matmul(tz[:, :, 5:], self.z[rows][:, 5:, None]))[:, :, 0]
+        inputs = (self.z[rows] if z is None else z)[:, 5:, None]
+        return (np.matmul(tz[:, :, :5], x[:, :, None]) + np.matmul(tz[:, :, 5:], inputs)
+                )[:, :, 0]
 
-    def crossed(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def crossed(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
+                ) -> np.ndarray:
         """:meth:`_crossed`: a sliding joint's speed reached or passed zero, a stuck one's
         torque exceeds its friction."""
         modes = self.modes[rows]
         sliding = modes != 0.0
         out = sliding & (modes * x[:, _OMEGA] <= 0.0)
         if not sliding.all():
-            out |= ~sliding & (np.abs(self.torques(rows, x)) > self.friction[rows])
+            out |= ~sliding & (np.abs(self.torques(rows, x, z)) > self.friction[rows])
         return (out & self.frictional[rows]).any(axis=1)
 
-    def guard_floor(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """:meth:`_guard_floor`: the smallest guard of the joints with friction."""
+    def guards(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_crossed` and :meth:`_guard_floor` (the smallest guard of the joints with
+        friction) at state ``x``, the torques worked out once for both."""
         modes = self.modes[rows]
-        values = np.where(modes != 0.0, modes * x[:, _OMEGA],
-                          self.friction[rows] - np.abs(self.torques(rows, x)))
-        values = np.where(self.frictional[rows], values, np.inf)
-        return np.minimum(values[:, 0], values[:, 1])
+        sliding = modes != 0.0
+        speed = modes * x[:, _OMEGA]
+        frictional = self.frictional[rows]
+        if sliding.all():
+            crossed = speed <= 0.0
+            values = speed
+        else:
+            torque = np.abs(self.torques(rows, x, z))
+            friction = self.friction[rows]
+            crossed = np.where(sliding, speed <= 0.0, torque > friction)
+            values = np.where(sliding, speed, friction - torque)
+        values = np.where(frictional, values, np.inf)
+        return (crossed & frictional).any(axis=1), np.minimum(values[:, 0], values[:, 1])
+
+    def guard_floor(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
+                    ) -> np.ndarray:
+        """:meth:`_guard_floor`: the smallest guard of the joints with friction."""
+        return self.guards(rows, x, self.z[rows] if z is None else z)[1]
 
     def resolve(self, rows: np.ndarray, e_a: np.ndarray, tau_d2: np.ndarray) -> None:
         """:meth:`_resolve_modes` for the lanes ``rows``: inputs into ``z``, modes anew."""
@@ -331,19 +343,21 @@ def _bisect(group: _Lanes, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     kept half the tolerance inside the bracket, the same iterations and arithmetic, until
     each bracket is below ``_ROOT_TOL``."""
     lo, hi = lo.copy(), hi.copy()
-    x_lo = group.z[rows, :5].copy()
+    z = group.z[rows]
+    x_lo = z[:, :5].copy()
     later = np.flatnonzero(lo > 0.0)
     if later.size:
-        x_lo[later] = group.propagate(rows[later], lo[later])
-    g_lo = group.guard_floor(rows, x_lo)
-    g_hi = group.guard_floor(rows, group.propagate(rows, hi))
+        x_lo[later] = group.propagate(rows[later], lo[later], z[later])
+    g_lo = group.guard_floor(rows, x_lo, z)
+    g_hi = group.guard_floor(rows, group.propagate(rows, hi, z), z)
     side = np.zeros(len(rows), dtype=int)
     active = np.arange(len(rows))
     margin = 0.5 * core._ROOT_TOL
     for _ in range(core._BISECTIONS):
         width = hi[active] - lo[active]
         keep = ~(width <= core._ROOT_TOL)
-        active, width = active[keep], width[keep]
+        if not keep.all():
+            active, width = active[keep], width[keep]
         if not active.size:
             break
         a_lo, a_hi, ga, gb = lo[active], hi[active], g_lo[active], g_hi[active]
@@ -354,9 +368,9 @@ def _bisect(group: _Lanes, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
         low, high = a_lo + margin, a_hi - margin  # the midpoint lies between them
         c = np.where(c < low, low, c)
         c = np.where(c > high, high, c)
-        x = group.propagate(rows[active], c)
-        crossed = group.crossed(rows[active], x)
-        g = group.guard_floor(rows[active], x)
+        za = z[active]
+        x = group.propagate(rows[active], c, za)
+        crossed, g = group.guards(rows[active], x, za)
         up, down = active[crossed], active[~crossed]
         hi[up], g_hi[up] = c[crossed], g[crossed]
         g_lo[up[side[up] == -1]] *= 0.5

@@ -79,11 +79,11 @@ class BatchLoop:
                  plants: Sequence[Mapping[str, float]] | PlantLanes, h: float) -> None:
         if controller is not None and controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r} (known: {CONTROLLERS})")
-        self.lanes = plants.n if isinstance(plants, PlantLanes) else len(plants)
-        if self.lanes == 1:  # two lanes, the same twice: numpy sums one lane in another order
-            plants, controller_params = [plants[0]] * 2, [*controller_params] * 2
         if not isinstance(plants, PlantLanes):
             plants = PlantLanes(plants, h)
+        self.lanes = plants.lanes
+        if plants.n > plants.lanes:  # a single lane, run twice (see PlantLanes)
+            controller_params = [*controller_params] * plants.n
         if plants.h != h:
             raise ValueError(f"plants stepped at {plants.h} s, not {h} s")
         if controller is not None and len(controller_params) != plants.n:

@@ -60,7 +60,7 @@ _STUCK = {"start": [core._TORQUE_0 + j for j in _JOINTS],
 
 
 class PlantLanes:
-    """``N >= 2`` plants stepped together; see the module docstring.
+    """``N`` plants stepped together; see the module docstring.
 
     Parameters
     ----------
@@ -72,7 +72,10 @@ class PlantLanes:
 
     Attributes
     ----------
-    z : ndarray (N, 9)
+    lanes : int
+        The number of plants given; ``n``, the lanes stepped, is 2 for a single plant (the
+        same twice: numpy would add a stack of one in another order).
+    z : ndarray (n, 9)
         Row ``l`` is lane ``l``'s ``z``: the state ``x`` (columns 0-4), then the inputs of
         the last step.
     discarded : dict
@@ -83,9 +86,10 @@ class PlantLanes:
     """
 
     def __init__(self, params: Sequence[Mapping[str, float]], h: float) -> None:
+        self.lanes = len(params)
+        if self.lanes == 1:  # numpy sums a stack of one in another order: the lane twice
+            params = [params[0]] * 2
         self.n = n = len(params)
-        if n < 2:
-            raise ValueError("a batch has two lanes or more")
         self.h = h
         self.integrators = [PlantIntegrator(build_model(p)) for p in params]
         self.friction = np.array([i.model.friction for i in self.integrators])  # (N, 2)
@@ -98,7 +102,15 @@ class PlantLanes:
         self.any_alone = bool(self.alone.any())
         self.torque = np.array([i._torque_z for i in self.integrators])  # (N, 2, 9)
         self.q = np.zeros((n, 23, 9))  # lane l's step matrix of its current stuck pattern
-        self.spread: dict[tuple[int, bool, bool], bool] = {}  # the core balances the mode
+        ab = np.array([i._ab for i in self.integrators])  # (N, 5, 9)
+        self.mode_ab = np.empty((n, 4, 5, 9))  # [A | B] of each stuck pattern, as the core
+        for pattern in range(4):  # zeroes a stuck joint's angle and speed rows
+            keep = np.ones(5, dtype=bool)
+            for j in _JOINTS:
+                if pattern & (1 << j):
+                    keep[core._THETA[j]] = keep[core._OMEGA[j]] = False
+            self.mode_ab[:, pattern] = np.where(keep[None, :, None], ab, 0.0)
+        self._spread = np.full((n, 4), -1, dtype=np.int8)  # the core balances it: 1, 0
         self._z = np.zeros((n, 9, 1))
         self._rows = np.empty((n, 23, 1))
         self.reset()
@@ -178,6 +190,20 @@ class PlantLanes:
                 self.discarded[lane] = integrator.discarded
                 refused.append(lane)
         return np.array(refused, dtype=np.intp)
+
+    def spreads(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
+        """Whether the core balances each lane's stuck pattern whatever the step (its
+        balancing spreads the states beyond ``PLAIN_SPREAD``): its integrator's
+        ``_scaling``, asked once per lane and pattern."""
+        known = self._spread[lanes, patterns]
+        for k in np.flatnonzero(known < 0).tolist():
+            lane, pattern = int(lanes[k]), int(patterns[k])
+            augmented = np.zeros((9, 9))
+            augmented[:5, :] = self.mode_ab[lane, pattern]
+            balanced = self.integrators[lane]._scaling(bool(pattern & 1), bool(pattern & 2),
+                                                       augmented)[1]
+            self._spread[lane, pattern] = known[k] = int(balanced)
+        return known > 0
 
     def _modes(self, omega: np.ndarray) -> np.ndarray:
         """Each joint's friction mode (N, 2), the inputs of the step in

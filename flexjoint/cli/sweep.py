@@ -2,7 +2,8 @@
 
 Parses the arguments, calls :func:`flexjoint.studies.sweep_run.run_sweep` (on a local process
 pool by default, in this process with ``--in-process``, or on a Dask cluster with
-``--scheduler tcp://HOST:PORT``) and prints the table of metric distributions.
+``--scheduler tcp://HOST:PORT``; on the FMUs, or with ``--engine batch`` on the batch engine)
+and prints the table of metric distributions.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 from flexjoint.cli.options import add_fmu_dir, add_overwrite
 from flexjoint.cli.ranges import parse_spec, parse_vary
 from flexjoint.cosim.names import ORDERINGS
-from flexjoint.studies.sweep import METHODS
+from flexjoint.studies.sweep import ENGINES, METHODS
 from flexjoint.studies.sweep_run import DEFAULT_SCATTER
 
 __all__ = ["add_parser"]
@@ -57,6 +58,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                        help="run on this Dask distributed scheduler instead")
     parser.add_argument("--ordering", choices=ORDERINGS, default=None,
                         help="override the scenario's ordering")
+    parser.add_argument("--engine", choices=ENGINES, default="fmu",
+                        help="what runs the samples: the FMUs through the master (default), "
+                             "or the batch engine (the model cores, many samples as the lanes "
+                             "of one batch, the same metrics; it refuses a scenario it does "
+                             "not model)")
+    parser.add_argument("--chunk", type=int, default=None, metavar="N",
+                        help="batch engine: samples per batch (default: the samples shared "
+                             "out over the workers, at most 500)")
     add_fmu_dir(parser)
     add_overwrite(parser)
     parser.set_defaults(func=_cmd_sweep)
@@ -76,7 +85,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             method=args.method, specs=specs, output_dir=args.output_dir,
             workers=args.workers, in_process=args.in_process, scheduler=args.scheduler,
             ordering=args.ordering, fmu_dir=args.fmu_dir, scatter_metric=args.scatter_metric,
-            overwrite=args.overwrite,
+            overwrite=args.overwrite, engine=args.engine, chunk=args.chunk,
             on_sample=lambda sample: progress.advance(f"sample {sample.index}"))
     print(format_summary(result.summary))
     print(f"written: {result.folder}/")

@@ -1,18 +1,20 @@
 """Who runs a sweep's samples: this process, a local process pool, or a Dask cluster.
 
-Every executor calls :func:`flexjoint.studies.sweep.evaluate_sample` for each sample index and
-returns the results ordered by index; since a sample depends only on the plan and its index,
-the results are the same whatever the executor and the number of workers.
+Every executor calls :func:`flexjoint.studies.sweep.evaluate_task` for each task of the plan
+(one sample for the FMU engine, a chunk of samples as the lanes of one batch for the batch
+engine) and returns the results ordered by sample index; since a sample depends only on the
+plan and its index, the results are the same whatever the executor, the number of workers
+and the chunking.
 
-``LocalPool`` (the default, no set-up) keeps ``workers`` processes, each loading the plan's
-FMUs once and reusing them for every sample it gets, one sample at a time.  A worker that
-dies has its sample handed to another (a new process takes its place); a sample that kills
-:data:`MAX_DEATHS_PER_SAMPLE` workers stops the sweep with its index, and
+``LocalPool`` (the default, no set-up) keeps ``workers`` processes, each loading the plan
+once (the FMUs extracted once and reused) for every task it gets, one task at a time.  A
+worker that dies has its task handed to another (a new process takes its place); a task that
+kills :data:`MAX_DEATHS_PER_SAMPLE` workers stops the sweep with its samples, and
 :data:`MAX_START_UP_DEATHS` workers dying before they have read the plan stop it too.  On Ctrl-C
 the workers are stopped and the interrupt goes on to the caller.
 
-``run_on_dask`` submits one task per sample to a ``dask.distributed`` scheduler; the plan is
-sent to every worker once.  Dask re-runs the tasks of a worker that dies on the others.
+``run_on_dask`` submits each task to a ``dask.distributed`` scheduler; the plan is sent to
+every worker once.  Dask re-runs the tasks of a worker that dies on the others.
 """
 
 from __future__ import annotations
@@ -29,13 +31,13 @@ from typing import Any, NoReturn
 
 from flexjoint.errors import UserError
 from flexjoint.process_exit import exit_now
-from flexjoint.studies.sweep import SampleResult, SweepPlan, evaluate_sample
+from flexjoint.studies.sweep import SampleResult, SweepPlan, evaluate_task
 
 __all__ = ["MAX_DEATHS_PER_SAMPLE", "MAX_START_UP_DEATHS", "LocalPool", "run_in_process",
            "run_on_dask"]
 
 MAX_DEATHS_PER_SAMPLE = 2
-"""Workers a sample may kill before the sweep gives up on it."""
+"""Workers a task (a sample, or a batch's chunk of them) may kill before the sweep gives up."""
 
 MAX_START_UP_DEATHS = 2
 """Workers that may die before reading the plan (not a sample's fault) before the sweep stops."""
@@ -47,23 +49,24 @@ OnDone = Callable[[SampleResult], Any]
 
 
 def run_in_process(plan: SweepPlan, on_done: OnDone | None = None) -> list[SampleResult]:
-    """Run every sample in this process, one after the other."""
+    """Run every task in this process, one after the other."""
     results = []
-    for index in range(plan.count):
-        results.append(evaluate_sample(plan, index))
-        if on_done is not None:
-            on_done(results[-1])
+    for task in range(len(plan.tasks)):
+        for result in evaluate_task(plan, task):
+            results.append(result)
+            if on_done is not None:
+                on_done(result)
     return results
 
 
 @dataclass(eq=False)
 class _Worker:
-    """One pool process: its pipe, whether it has read the plan, the sample it holds."""
+    """One pool process: its pipe, whether it has read the plan, the task it holds."""
 
     process: Any
     conn: Connection
     ready: bool = False
-    sample: int | None = None
+    task: int | None = None
 
 
 class LocalPool:
@@ -82,7 +85,7 @@ class LocalPool:
         state = _PoolRun(plan, on_done)
         workers: list[_Worker] = []
         try:
-            for _ in range(min(self.workers, plan.count)):
+            for _ in range(min(self.workers, len(plan.tasks))):
                 workers.append(self._start(plan))
             self._report(workers)
             for worker in workers:
@@ -104,7 +107,7 @@ class LocalPool:
         return list(dict.fromkeys(ready))
 
     def _replace(self, state: _PoolRun, worker: _Worker, workers: list[_Worker]) -> None:
-        """A worker died: hand its sample back and start another process in its place."""
+        """A worker died: hand its task back and start another process in its place."""
         workers.remove(worker)
         _stop(worker)
         state.lost(worker)
@@ -137,7 +140,7 @@ class LocalPool:
 
 @dataclass
 class _PoolRun:
-    """What one :meth:`LocalPool.run` keeps: pending samples, results and deaths."""
+    """What one :meth:`LocalPool.run` keeps: pending tasks, results and deaths."""
 
     plan: SweepPlan
     on_done: OnDone | None
@@ -147,17 +150,17 @@ class _PoolRun:
     start_up_deaths: int = 0
 
     def __post_init__(self) -> None:
-        self.pending = deque(range(self.plan.count))
+        self.pending = deque(range(len(self.plan.tasks)))
 
     def give(self, worker: _Worker) -> None:
-        """Send ``worker`` the next pending sample; if it is dead, keep the sample pending."""
-        worker.sample = None
+        """Send ``worker`` the next pending task; if it is dead, keep the task pending."""
+        worker.task = None
         if self.pending:
-            index = self.pending.popleft()
-            if _send(worker.conn, index):
-                worker.sample = index
+            task = self.pending.popleft()
+            if _send(worker.conn, task):
+                worker.task = task
             else:
-                self.pending.appendleft(index)
+                self.pending.appendleft(task)
 
     def collect(self, worker: _Worker) -> bool:
         """Take the worker's message, if any (False when the worker has died).
@@ -174,16 +177,17 @@ class _PoolRun:
         if message == _READY:
             worker.ready = True
             return True
-        self.results[message.index] = message
-        if self.on_done is not None:
-            self.on_done(message)
+        for result in message:
+            self.results[result.index] = result
+            if self.on_done is not None:
+                self.on_done(result)
         self.give(worker)
         return True
 
     def lost(self, worker: _Worker) -> None:
-        """Hand a dead worker's sample back, charging it to the sample or to start-up."""
-        if worker.sample is not None:
-            self.pending.appendleft(worker.sample)
+        """Hand a dead worker's task back, charging it to the task or to start-up."""
+        if worker.task is not None:
+            self.pending.appendleft(worker.task)
         if not worker.ready:
             self.start_up_deaths += 1
             if self.start_up_deaths >= MAX_START_UP_DEATHS:
@@ -193,10 +197,13 @@ class _PoolRun:
                     "`if __name__ == \"__main__\":` guard (the workers are spawned), and "
                     "--in-process shows any other error")
             return
-        if worker.sample is not None:
-            count = self.deaths[worker.sample] = self.deaths.get(worker.sample, 0) + 1
+        if worker.task is not None:
+            count = self.deaths[worker.task] = self.deaths.get(worker.task, 0) + 1
             if count >= MAX_DEATHS_PER_SAMPLE:
-                raise UserError(f"sample {worker.sample} killed {count} worker processes; "
+                samples = self.plan.tasks[worker.task]
+                which = (f"sample {samples[0]}" if len(samples) == 1 else
+                         f"the batch of samples {samples[0]}-{samples[-1]}")
+                raise UserError(f"{which} killed {count} worker processes; "
                                 "the sweep stops (run it alone with --workers 1 to see why)")
 
 
@@ -210,7 +217,7 @@ def _send(conn: Connection, message: object) -> bool:
 
 
 def _worker_main(conn: Connection) -> NoReturn:
-    """A pool worker: read the plan, say so, then evaluate the indices it receives until
+    """A pool worker: read the plan, say so, then evaluate the tasks it receives until
     the pipe closes; end through :func:`.process_exit.exit_now` (pythonfmu's teardown)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     status = 0
@@ -232,12 +239,12 @@ def _serve(conn: Connection) -> None:
         return
     while True:
         try:
-            index = conn.recv()
+            task = conn.recv()
         except (EOFError, OSError):
             return
-        if index is None:
+        if task is None:
             return
-        result = evaluate_sample(plan, index)
+        result = evaluate_task(plan, task)
         try:
             conn.send(result)
         except OSError:  # the parent has gone (Ctrl-C): nobody wants the result
@@ -258,7 +265,7 @@ def _stop(worker: _Worker) -> None:
 
 def run_on_dask(plan: SweepPlan, scheduler: str, on_done: OnDone | None = None
                 ) -> list[SampleResult]:
-    """Run every sample on the Dask cluster whose scheduler is at ``scheduler``.
+    """Run every task on the Dask cluster whose scheduler is at ``scheduler``.
 
     Raises
     ------
@@ -278,14 +285,14 @@ def run_on_dask(plan: SweepPlan, scheduler: str, on_done: OnDone | None = None
     futures = []
     try:
         shared = client.scatter(plan, broadcast=True, hash=False)
-        futures = [client.submit(evaluate_sample, shared, index, pure=False)
-                   for index in range(plan.count)]
+        futures = [client.submit(evaluate_task, shared, task, pure=False)
+                   for task in range(len(plan.tasks))]
         results = {}
         for future in as_completed(futures):
-            result = future.result()
-            results[result.index] = result
-            if on_done is not None:
-                on_done(result)
+            for result in future.result():
+                results[result.index] = result
+                if on_done is not None:
+                    on_done(result)
         return [results[i] for i in range(plan.count)]
     finally:
         if futures:

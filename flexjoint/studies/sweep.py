@@ -15,6 +15,11 @@ the run gives ``plant.K``, or the FMU's start value), or absolute in SI with ``a
 (``enc2.smoothing=abs:1,2,4,8``) draws only those, in equal shares (a Latin hypercube of as
 many samples as values draws each once): the way to vary a parameter that must hold a whole
 number.
+
+With ``engine="batch"`` the samples run on the batch engine instead, ``chunk`` samples per
+task as the lanes of one batch (:mod:`flexjoint.studies.batch_runs`): each lane equals the
+FMUs' run of its sample, and a lane does not depend on the others in its batch, so the
+results do not depend on the chunking either.
 """
 
 from __future__ import annotations
@@ -40,9 +45,12 @@ from flexjoint.scenarios.checks import FmuInfo
 from flexjoint.scenarios.metrics import METRIC_NAMES
 from flexjoint.scenarios.schema import Scenario
 
-__all__ = ["METHODS", "OPERATORS", "SampleResult", "Spec", "SweepPlan", "Variation",
-           "check_samples", "evaluate_sample", "make_plan", "nominal_value", "sample_table",
-           "summarize"]
+__all__ = ["ENGINES", "METHODS", "OPERATORS", "SampleResult", "Spec", "SweepPlan", "Variation",
+           "check_samples", "evaluate_sample", "evaluate_task", "make_plan", "nominal_value",
+           "sample_table", "summarize"]
+
+ENGINES = ("fmu", "batch")
+"""What runs a sweep's samples: the FMUs through the master (default), or the batch engine."""
 
 METHODS = ("lhs", "mc")
 """Latin hypercube (default) or plain Monte Carlo sampling."""
@@ -293,6 +301,11 @@ class SweepPlan:
         Overrides the scenario's ordering.
     key : str
         A digest of everything above: a worker keeps one loaded state per key.
+    engine : {"fmu", "batch"}
+        What runs a sample: the FMUs through the master, or the batch engine (the model
+        cores, many samples as the lanes of one batch).
+    chunk : int
+        Samples per task: one for the FMU engine, the lanes of a batch for the other.
     """
 
     scenario: Scenario
@@ -302,25 +315,39 @@ class SweepPlan:
     values: np.ndarray
     ordering: str | None
     key: str
+    engine: str = "fmu"
+    chunk: int = 1
 
     @property
     def count(self) -> int:
         """The number of samples."""
         return len(self.values)
 
+    @property
+    def tasks(self) -> list[range]:
+        """The samples of each task, in order: ``chunk`` at a time."""
+        return [range(start, min(start + self.chunk, self.count))
+                for start in range(0, self.count, self.chunk)]
+
 
 def make_plan(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
-              names: Sequence[str], values: np.ndarray, ordering: str | None = None
-              ) -> SweepPlan:
-    """Bundle a checked scenario, its FMUs and the sample table into a :class:`SweepPlan`."""
+              names: Sequence[str], values: np.ndarray, ordering: str | None = None,
+              engine: str = "fmu", chunk: int = 1) -> SweepPlan:
+    """Bundle a checked scenario, its FMUs and the sample table into a :class:`SweepPlan`.
+
+    The batch engine reads the FMUs' start values from ``infos`` and needs no FMU file, so
+    its plan carries none; ``chunk`` is its number of samples per task (the FMU engine runs
+    one sample per task).
+    """
     paths = sorted({str(info.path) for run in infos.values() for info in run.values()})
-    files = {path: Path(path).read_bytes() for path in paths}
-    digest = hashlib.sha256(pickle.dumps((scenario, names, ordering)))
+    files = {path: Path(path).read_bytes() for path in paths} if engine == "fmu" else {}
+    digest = hashlib.sha256(pickle.dumps((scenario, infos, names, ordering, engine)))
     digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
-    for path in paths:
-        digest.update(files[path])
+    for data in files.values():
+        digest.update(data)
     return SweepPlan(scenario, {r: dict(i) for r, i in infos.items()}, files, tuple(names),
-                     np.asarray(values, dtype=float), ordering, digest.hexdigest()[:16])
+                     np.asarray(values, dtype=float), ordering, digest.hexdigest()[:16],
+                     engine, chunk if engine == "batch" else 1)
 
 
 @dataclass(frozen=True)
@@ -388,6 +415,29 @@ def evaluate_sample(plan: SweepPlan, index: int) -> SampleResult:
         except UserError as exc:
             return SampleResult(index, {}, str(exc))
         return SampleResult(index, {r.run.name: dict(r.metrics) for r in results})
+
+
+def evaluate_task(plan: SweepPlan, task: int) -> list[SampleResult]:
+    """Run the samples of task ``task`` (:attr:`SweepPlan.tasks`) on the plan's engine.
+
+    Parameters
+    ----------
+    plan : SweepPlan
+        The sweep.
+    task : int
+        The task, ``0 <= task < len(plan.tasks)``.
+
+    Returns
+    -------
+    list of SampleResult
+        One per sample of the task, in order.
+    """
+    samples = plan.tasks[task]
+    if plan.engine == "batch":
+        from flexjoint.studies.batch_runs import evaluate_samples
+
+        return evaluate_samples(plan, samples)
+    return [evaluate_sample(plan, index) for index in samples]
 
 
 def _state_for(plan: SweepPlan) -> _WorkerState:

@@ -7,6 +7,8 @@ and :mod:`flexjoint.studies.sweep_outputs` (``summary.json``, ``samples.csv``, p
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +17,7 @@ from typing import Any
 from flexjoint.atomic import check_output_folder
 from flexjoint.build import FMU_DIR
 from flexjoint.errors import UserError
-from flexjoint.studies.sweep import METHODS, SampleResult, Spec, SweepPlan, Variation
+from flexjoint.studies.sweep import ENGINES, METHODS, SampleResult, Spec, SweepPlan, Variation
 
 __all__ = ["DEFAULT_SCATTER", "SweepResult", "run_sweep"]
 
@@ -38,6 +40,7 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
               in_process: bool = False, scheduler: str | None = None,
               ordering: str | None = None, fmu_dir: str | Path = FMU_DIR,
               scatter_metric: str | None = None, overwrite: bool = False,
+              engine: str = "fmu", chunk: int | None = None,
               on_sample: Callable[[SampleResult], object] | None = None) -> SweepResult:
     """Run every run of a scenario for sampled parameter values and write the sweep's folder.
 
@@ -72,6 +75,12 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     overwrite : bool
         Write even when the folder holds files the tool did not write (beside them, never
         over them).
+    engine : {"fmu", "batch"}
+        What runs the samples: the FMUs through the master, or the batch engine (the model
+        cores, the same metrics; it refuses a scenario it does not model).
+    chunk : int, optional
+        Batch engine: the samples of one batch (default: the samples shared out over the
+        workers, at most :data:`flexjoint.studies.batch_runs.DEFAULT_CHUNK`).
     on_sample : callable, optional
         Called with each finished sample (for a progress display).
 
@@ -83,8 +92,9 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     ------
     UserError
         A bad scenario, range or setting, a sample an FMU would refuse (an impossible value,
-        a plant outside its range of validity), or an output folder that holds files the tool
-        did not write, before anything runs.
+        a plant outside its range of validity), an output folder that holds files the tool
+        did not write, or (batch engine) a scenario feature the batch engine does not model,
+        before anything runs.
 
     Examples
     --------
@@ -104,7 +114,8 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     )
     from flexjoint.studies.sweep_outputs import write_sweep
 
-    _check_settings(samples, seed, method, workers, [v.name for v in variations])
+    _check_settings(samples, seed, method, workers, [v.name for v in variations], engine,
+                    chunk)
     scatter = scatter_metric or (specs[0].metric if specs else DEFAULT_SCATTER)
     if scatter not in METRIC_NAMES:
         raise UserError(f"scatter metric {scatter}: unknown metric (one of "
@@ -120,18 +131,40 @@ def run_sweep(scenario: str | Path, variations: Sequence[Variation], *, samples:
     nominals = [nominal_value(loaded, infos, name) for name in names]
     values = sample_table(variations, nominals, samples, seed, method)
     check_samples(loaded, infos, names, values)
-    plan = make_plan(loaded, infos, names, values, ordering)
+    if engine == "batch":
+        from flexjoint.studies.batch_runs import exact_start_values, unsupported
+
+        problems = unsupported(loaded, infos, ordering)
+        if problems:
+            raise UserError("; ".join(problems))
+        infos = exact_start_values(infos)
+    plan = make_plan(loaded, infos, names, values, ordering, engine,
+                     chunk or _chunk(samples, workers, in_process or bool(scheduler)))
     results = _execute(plan, workers, in_process, scheduler, on_sample or (lambda _: None))
     summary = summarize(plan, results, specs, variations, nominals, seed, method)
     write_sweep(folder, plan, results, summary, scatter, overwrite)
     return SweepResult(summary, results, folder)
 
 
+def _chunk(samples: int, workers: int | None, single: bool) -> int:
+    """The batch engine's samples per task: shared out over the local workers (one batch
+    each), at most ``DEFAULT_CHUNK``."""
+    from flexjoint.studies.batch_runs import DEFAULT_CHUNK
+
+    share = samples if single else math.ceil(samples / (workers or os.cpu_count() or 1))
+    return max(1, min(DEFAULT_CHUNK, share))
+
+
 def _check_settings(samples: int, seed: int, method: str, workers: int | None,
-                    names: Sequence[str]) -> None:
+                    names: Sequence[str], engine: str = "fmu", chunk: int | None = None
+                    ) -> None:
     if samples < 1 or seed < 0 or (workers is not None and workers < 1):
         raise UserError("the number of samples and of workers must be >= 1 and the seed "
                         ">= 0")
+    if engine not in ENGINES:
+        raise UserError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
+    if chunk is not None and chunk < 1:
+        raise UserError(f"batch chunk {chunk!r}: the samples of a batch must be >= 1")
     if method not in METHODS:
         raise UserError(f"sampling method {method!r}: one of {', '.join(METHODS)}")
     if not names:
