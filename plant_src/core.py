@@ -59,6 +59,7 @@ _MAX_PIECES = 1_000_000  # most pieces of one step (see PlantIntegrator.max_step
 _BISECTIONS = 60  # most root-finding iterations per event
 _ROOT_TOL = 1e-13  # s: width of the bracket around an event time
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
+_SCALINGS: dict[bytes, tuple[np.ndarray, bool]] = {}  # balancings by matrix, across plants
 
 # Rows of the step matrix (:meth:`PlantIntegrator._step_matrix`), each applied to ``z``; a
 # block for joints I, II starts at each offset.  Rows 0-8 are ``z`` at the end of the step.
@@ -435,8 +436,15 @@ class PlantIntegrator:
         """
         key = (stuck1, stuck2)
         if key not in self._scalings:
-            d = balance(augmented)[1]
-            self._scalings[key] = (d, scaling_range(d, augmented) > PLAIN_SPREAD)
+            matrix = augmented.tobytes()  # the tuner builds thousands of the same plant
+            known = _SCALINGS.get(matrix)
+            if known is None:
+                d = balance(augmented)[1]
+                known = (d, scaling_range(d, augmented) > PLAIN_SPREAD)
+                if len(_SCALINGS) >= 256:
+                    _SCALINGS.clear()
+                _SCALINGS[matrix] = known
+            self._scalings[key] = known
         return self._scalings[key]
 
     def _propagate(self, t: float) -> np.ndarray:
