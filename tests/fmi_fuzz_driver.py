@@ -3,7 +3,9 @@
 Run as ``python tests/fmi_fuzz_driver.py FMU_PATH``.  It reads batches from stdin, one JSON
 line each: ``{"sequences": [[call, ...], ...], "fresh_canonical": true}``, and answers each
 batch with one JSON line ``{"results": [...], "fresh": ...}``, one result per sequence.  A
-crash of the FMU kills this process, which the parent sees as an exit code or a signal.
+crash of the FMU kills this process, which the parent sees as an exit code or a signal; the
+process ends through :func:`flexjoint.process_exit.run_then_exit`, so pythonfmu's faulty
+native teardown at exit is not mistaken for one.
 
 A call is a JSON list ``[name, *arguments]``:
 
@@ -43,6 +45,7 @@ from fmpy.fmi2 import (
 )
 
 from flexjoint.cosim.fmi_host import ExtractedFmu, LogEntry
+from flexjoint.process_exit import run_then_exit
 
 CANONICAL_STEPS = 8
 SAME = "same as fresh"
@@ -232,4 +235,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Ends without the C exit handlers, where pythonfmu's own teardown can abort a finished
+    # process (flexjoint.process_exit): a crash the fuzzer reports is then one of the calls.
+    run_then_exit(main)
