@@ -19,6 +19,8 @@ from flexjoint.studies.tuning import (
     NoiseTerms,
     TuningCase,
     case_cost,
+    response_cost,
+    response_cost_floor,
     robust_cost,
     simulate_loop,
     tune,
@@ -171,3 +173,55 @@ def test_an_rms_limit_costs_100_per_percent_above_it_and_nothing_below():
     assert NoiseTerms(2.0).cost(0.3) == pytest.approx(0.6)
     assert NoiseTerms(2.0, limit=0.25).cost(0.2) == pytest.approx(0.4)
     assert NoiseTerms(2.0, limit=0.25).cost(0.3) == pytest.approx(0.6 + 100 * 0.05)
+
+
+def _scalar_search(controller, cases, population, maxiter, seed, plants=None):
+    """The same differential evolution with the scalar loop's cost of every trial, run whole
+    (deferred updating, the population evaluated in one map: the search before batching)."""
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+
+    names = list(BOUNDS[controller])
+    bounds = np.array([BOUNDS[controller][n] for n in names])
+
+    def cost(vector):
+        params = dict(zip(names, vector.tolist()))
+        if plants is None:
+            return sum(case_cost(controller, params, case) for case in cases)
+        return robust_cost(controller, params, cases, plants)
+
+    initial = bounds[:, 0] + qmc.LatinHypercube(d=len(names), seed=seed).random(population) * (
+        bounds[:, 1] - bounds[:, 0])
+    result = differential_evolution(cost, bounds, init=initial, maxiter=maxiter, seed=seed,
+                                    tol=1e-10, polish=False, updating="deferred", workers=map)
+    return dict(zip(names, result.x.tolist())), float(result.fun)
+
+
+@pytest.mark.parametrize(("controller", "plants"), [("PID", None), ("FuzzyPID", None),
+                                                    ("PID", PLANTS[:2])])
+def test_the_batch_search_is_the_scalar_search(controller, plants):
+    """Same seed, same result: every trial that could replace its parent runs whole, and
+    each lane is the scalar loop."""
+    cases = [TuningCase(REF, 0.8, disturbances=((0.5, -1e-3),))]
+    batch = tune(controller, cases, population=8, maxiter=3, seed=5, plants=plants)
+    params, cost = _scalar_search(controller, cases, 8, 3, 5, plants)
+    assert batch.cost == cost
+    assert {n: batch.params[n] for n in params} == params
+
+
+def test_the_cost_floor_never_exceeds_the_cost():
+    noise = np.random.default_rng(3).normal(0.0, 0.15, 400)
+    cases = [TuningCase(REF, 2.0, disturbances=((1.0, -1e-3),)),
+             TuningCase(REF, 2.0, measurement_noise=noise, noise_start=0.8)]
+    for case in cases:
+        for params in (PID_DEFAULTS, {**PID_DEFAULTS, "Kp0": 0.3, "k_sync": 4.0}):
+            rows = simulate_loop(ClosedLoop("PID", params), REF, case.stop_time, case.h,
+                                 case.disturbances, case.measurement_noise)
+            t, y = rows["time"], rows["omega2"]
+            full = response_cost(case, t, y, NoiseTerms(1.0, limit=0.05))
+            floors = [response_cost_floor(case, t[:k], y[:k, None], NoiseTerms(1.0, limit=0.05))
+                      [0] for k in range(1, len(t) + 1, 37)]
+            assert all(f <= full for f in floors)
+            assert max(floors) > 0.3 * full  # not a trivial bound
+            last = response_cost_floor(case, t, y[:, None], NoiseTerms(1.0, limit=0.05))[0]
+            assert last <= full

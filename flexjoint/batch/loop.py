@@ -16,7 +16,7 @@ row 0 at the start, row ``k`` after step ``k``; a plant output is its value at t
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,7 +98,9 @@ class BatchLoop:
     def run(self, steps: int, *, omega_ref: float | np.ndarray = 0.0,
             tau_d2: float | np.ndarray = 0.0, e_a: float | np.ndarray | None = None,
             noise_omega2: np.ndarray | None = None, noise_omega1: np.ndarray | None = None,
-            record: Sequence[str] = ("omega2",), e_a_start: float = 0.0) -> BatchRun:
+            record: Sequence[str] = ("omega2",), e_a_start: float = 0.0,
+            stop: Callable[[int, dict[str, np.ndarray]], np.ndarray] | None = None,
+            every: int = 50) -> BatchRun:
         """Run every lane from rest for ``steps`` steps.
 
         Parameters
@@ -117,6 +119,13 @@ class BatchLoop:
             Signals of :data:`RECORDABLE` to record.
         e_a_start : float
             The recorded ``e_a`` of row 0 (the plant's input before the first step).
+        stop : callable, optional
+            Called before the first step and every ``every`` steps with the number of rows
+            recorded so far and the signals; returns which lanes to stop there (an array of
+            bool, or None): a stopped lane is no longer stepped and its later rows are NaN
+            (its discarded entry reads ``"stopped"``).
+        every : int
+            See ``stop``.
 
         Returns
         -------
@@ -146,6 +155,11 @@ class BatchLoop:
         live = np.ones(n, dtype=bool)
         all_live = True
         failed: dict[int, tuple[int, str, str]] = {}
+        halt = None if stop is None else stop(1, signals)
+        if halt is not None and halt.any():
+            for lane in np.flatnonzero(halt[:self.lanes]).tolist():
+                failed[lane] = (0, "", "stopped")
+                live[lane] = all_live = False
         for k in range(steps):
             if law is None:
                 u = voltage[k]
@@ -169,6 +183,14 @@ class BatchLoop:
                 out[k + 1] = z[:, index]
             if command is not None:
                 command[k + 1] = u
+            if stop is not None and (k + 1) % every == 0 and k + 1 < steps:
+                halt = stop(k + 2, signals)
+                if halt is not None:
+                    for lane in np.flatnonzero(halt[:self.lanes] & live[:self.lanes]).tolist():
+                        failed[lane] = (k + 1, "", "stopped")
+                        live[lane] = all_live = False
+                    if self.lanes < n and not live[0]:
+                        live[1:] = False
         for lane, (k, _, _) in failed.items():
             for out in signals.values():
                 out[k + 1:, lane] = np.nan

@@ -18,6 +18,11 @@ search finds, not a straw man.
 
 Robust tuning (``plants``) charges a candidate the worst (or a high percentile) of that cost
 over a fixed set of sampled plants instead of the nominal one.
+
+The search updates its population once per generation (scipy's ``updating="deferred"``),
+and a generation's candidates (times the plants) run together as the lanes of one batch per
+case (:mod:`flexjoint.studies.batch_tuning`); each lane is the closed loop above to the bit,
+so a candidate costs what :func:`case_cost` and :func:`robust_cost` charge it.
 """
 
 from __future__ import annotations
@@ -33,10 +38,11 @@ from scipy.stats import qmc
 
 from flexjoint.cosim.events import first_step_at
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
-from flexjoint.scenarios.metrics import response_metrics
+from flexjoint.scenarios.metrics import BAND, response_metrics
 
 __all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms",
-           "TuningCase", "TuningResult", "case_cost", "robust_cost", "simulate_loop", "tune"]
+           "TuningCase", "TuningResult", "case_cost", "case_events", "response_cost",
+           "response_cost_floor", "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""
@@ -115,11 +121,37 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
                       case.plant_params)
     rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
                          case.measurement_noise)
-    t, y = rows["time"], rows["omega2"]
-    if not np.all(np.isfinite(y)):
-        return math.inf
+    return response_cost(case, rows["time"], rows["omega2"], noise)
+
+
+def case_events(case: TuningCase) -> tuple[float | None, float | None]:
+    """The time of a case's first load step and of its first event (load step or noise)."""
     load_step = min((when for when, _ in case.disturbances), default=None)
     first_event = min((w for w in (load_step, case.noise_start) if w is not None), default=None)
+    return load_step, first_event
+
+
+def response_cost(case: TuningCase, t: np.ndarray, y: np.ndarray,
+                  noise: NoiseTerms = NoiseTerms()) -> float:
+    """The documented cost of one case's response: joint II's speed ``y`` at times ``t``.
+
+    Parameters
+    ----------
+    case : TuningCase
+        The case (its setpoint, events and step).
+    t, y : ndarray
+        The times ``k h`` and joint II's speed at them, from rest to the case's stop.
+    noise : NoiseTerms
+        How the RMS deviation under noise is charged.
+
+    Returns
+    -------
+    float
+        Lower is better; infinite when the response is not finite.
+    """
+    if not np.all(np.isfinite(y)):
+        return math.inf
+    load_step, first_event = case_events(case)
     m = response_metrics(t, y, case.omega_ref, disturbance=first_event, noise=case.noise_start)
     step = t < first_event - 1e-9 if first_event is not None else np.ones(len(t), bool)
     itae = float(np.sum(t[step] * np.abs(case.omega_ref - y[step]))) * case.h / abs(case.omega_ref)
@@ -129,6 +161,61 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
     if case.noise_start is not None:
         cost += noise.cost(m["rms_deviation_pct"])
     return cost
+
+
+def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
+                        noise: NoiseTerms = NoiseTerms()) -> np.ndarray:
+    """A lower bound of :func:`response_cost` from the start of the responses of many runs.
+
+    Every term of the cost only grows as the run goes on, or is bounded below by what is
+    known: the ITAE and the RMS under noise (a partial sum of squares over the whole
+    window's count) so far, the overshoot and the largest deviation so far, a settling or
+    recovery time no shorter than now (capped at ``UNSETTLED``) while the response is
+    outside the band.  The tuner stops a candidate whose bound already exceeds the cost it
+    must beat (:mod:`flexjoint.studies.batch_tuning`).
+
+    Parameters
+    ----------
+    case : TuningCase
+        The case.
+    t : ndarray (k,)
+        The times of the rows known, ``0 .. (k - 1) h``.
+    y : ndarray (k, L)
+        Joint II's speed in each of ``L`` runs at those times.
+    noise : NoiseTerms
+        How the RMS deviation under noise is charged.
+
+    Returns
+    -------
+    ndarray (L,)
+        No more than each run's cost (a hair below it: rounding is allowed for); infinite
+        where a response is not finite.
+    """
+    r = case.omega_ref
+    scale = abs(r)
+    band = BAND * scale
+    load_step, first_event = case_events(case)
+    step = t < first_event - 1e-9 if first_event is not None else np.ones(len(t), bool)
+    error = np.abs(r - y)
+    floor = np.sum(t[step, None] * error[step], axis=0) * case.h / scale
+    if step.any():
+        last = np.flatnonzero(step)[-1]
+        floor += 0.5 * np.maximum(0.0, np.max(math.copysign(1.0, r) * (y[step] - r), axis=0)
+                                  ) / scale * 100.0
+        floor += np.where(error[last] > band, min(t[last] - t[0], UNSETTLED), 0.0)
+    if load_step is not None:
+        after = t >= first_event - 1e-9
+        if after.any():
+            floor += 0.05 * np.max(error[after], axis=0) / scale * 100.0
+            floor += np.where(error[-1] > band, min(t[-1] - first_event, UNSETTLED), 0.0)
+    if case.noise_start is not None:
+        total = round(case.stop_time / case.h) + 1 - first_step_at(case.noise_start, 0.0, case.h)
+        after = t >= case.noise_start - 1e-9
+        rms = np.sqrt(np.sum(error[after] ** 2, axis=0) / max(total, 1)) / scale * 100.0
+        excess = 0.0 if noise.limit is None else np.maximum(0.0, rms - noise.limit)
+        floor += noise.weight * rms + LIMIT_PENALTY * excess
+    floor *= 1.0 - 1e-9
+    return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
 
 
 def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
@@ -152,12 +239,14 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     plants : sequence of mappings, optional
         Robust tuning: plant parameter sets (name -> SI value, over each case's own).  The
         cost of a candidate is then the ``percentile`` of its summed case cost over these
-        plants (100: the worst plant), and the population is updated once per generation
-        (so ``workers`` does not change the result).
+        plants (100: the worst plant).
     percentile : float
         See ``plants``.
     workers : int
-        Processes evaluating candidates in parallel (robust tuning only).
+        Processes evaluating the population (each a share of its candidates).  The
+        population is updated once per generation (scipy's ``updating="deferred"``) and
+        each generation runs as one batch per case on the batch engine
+        (:mod:`flexjoint.studies.batch_tuning`), so ``workers`` does not change the result.
     noise : NoiseTerms
         Weight of the RMS deviation under noise, and an optional limit on it.
     start_points : sequence of mappings
@@ -178,6 +267,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
 
     def callback(intermediate_result) -> None:
         generation[0] += 1
+        evaluator.generation(intermediate_result.population_energies)
         if progress is not None:
             progress(generation[0], float(intermediate_result.fun))
 
@@ -188,10 +278,14 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
         given = {**(PID_EQUIVALENT if controller == "FuzzyPID" else {}), **point}
         initial[row] = [np.clip(given.get(n, initial[row][k]), *bounds[k])
                         for k, n in enumerate(names)]
-    robust = {} if plants is None else {"updating": "deferred", "workers": max(1, workers)}
-    result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
-                                    seed=seed, tol=1e-10, polish=False, callback=callback,
-                                    **robust)
+    from flexjoint.studies.batch_tuning import PopulationCosts, PopulationMap
+
+    costs = PopulationCosts(controller, names, cases, objective.plants, percentile, noise)
+    with PopulationMap(costs, workers) as evaluator:
+        result = differential_evolution(objective, bounds, init=initial, maxiter=maxiter,
+                                        seed=seed, tol=1e-10, polish=False,
+                                        callback=callback, updating="deferred",
+                                        workers=evaluator)
     best = {**FIXED, **cases[0].controller_params, **dict(zip(names, result.x.tolist()))}
     return TuningResult(controller, best, float(result.fun), int(result.nfev))
 
