@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from flexjoint.scenarios.metrics import response_metrics, settle_time, step_metrics
+from flexjoint.scenarios.metrics import (
+    response_metrics,
+    settle_time,
+    step_metrics,
+    vibration_metrics,
+)
 
 TAU, R = 0.1, 30.0
 T = np.linspace(0.0, 2.0, 200_001)
@@ -95,3 +100,45 @@ def test_open_loop_metrics_without_a_ring_give_the_last_speeds_and_no_frequency(
     found = open_loop_metrics(t, 2.0 * t, 2.0 * t)
     assert found == {"final_omega1_rad_s": 2.0, "final_omega2_rad_s": 2.0,
                      "ring_frequency_hz": None, "damping_ratio": None}
+
+
+def _ringing_twist() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A spring wound up from rest to 1 rad in 0.5 s (no overshoot), then ringing about it:
+    ``0.05 rad * exp(-(t - 0.5)) * sin(2 pi 2 (t - 0.5))``, decayed by the end (6 s)."""
+    t = np.arange(0.0, 6.0 + 1e-9, 0.001)
+    after = np.clip(t - 0.5, 0.0, None)
+    ring = 0.05 * np.exp(-after) * np.sin(2.0 * math.pi * 2.0 * after)
+    return t, np.where(t < 0.5, t / 0.5, 1.0 + ring), ring
+
+
+def test_the_twist_rings_about_its_steady_value_and_the_wind_up_is_left_out() -> None:
+    t, twist, ring = _ringing_twist()
+    m = vibration_metrics(t, twist, np.zeros(len(t)))
+    steady = np.mean(twist[t >= 0.9 * t[-1]])  # ~1 rad, the ring decayed
+    first = np.flatnonzero(twist >= steady)[0]  # the wind-up reaches it
+    departure = twist[first:] - steady
+    assert m["twist_peak_mrad"] == pytest.approx(1e3 * np.max(np.abs(departure)), rel=1e-12)
+    assert m["twist_peak_mrad"] == pytest.approx(1e3 * np.max(np.abs(ring)), rel=1e-3)
+    assert m["twist_rms_mrad"] == pytest.approx(1e3 * math.sqrt(np.mean(departure**2)),
+                                                rel=1e-12)
+    assert m["twist_rms_mrad"] < 0.05e3  # not the 1 rad of the wind-up
+
+
+def test_after_an_event_the_twist_and_the_effort_are_measured_from_it() -> None:
+    t, twist, _ = _ringing_twist()
+    shifted = np.where(t < 3.0, 1.0, twist[np.searchsorted(t, t - 2.5)] + 0.5)  # wind-up at 3 s
+    voltage = np.where(t < 3.0, 5.0, 5.0 + np.sin(t))
+    m = vibration_metrics(t, shifted, voltage, disturbance=3.0)
+    after = t >= 3.0 - 1e-9
+    reference = vibration_metrics(t[after] - 3.0, shifted[after], np.r_[0.0, voltage[after]])
+    assert m == pytest.approx(reference, rel=1e-12)
+    steps = np.diff(voltage[after])
+    assert m["effort_rms_v"] == pytest.approx(math.sqrt(np.mean(steps**2)), rel=1e-12)
+
+
+def test_the_effort_is_the_rms_change_of_the_command_the_first_from_rest_left_out() -> None:
+    t = np.arange(6) * 0.005
+    voltage = np.array([0.0, 24.0, 24.0, 20.0, 23.0, 23.0])  # row 0: before the first step
+    m = vibration_metrics(t, np.ones(6), voltage)
+    assert m["effort_rms_v"] == pytest.approx(math.sqrt((0 + 16 + 9 + 0) / 4))
+    assert m["twist_peak_mrad"] == m["twist_rms_mrad"] == 0.0  # a twist that never moves

@@ -15,7 +15,7 @@ from scipy.optimize import brentq
 from flexjoint.cli.main import main
 from flexjoint.cli.run import scenario_files
 from flexjoint.scenarios import outputs
-from flexjoint.scenarios.metrics import OPEN_LOOP_METRICS
+from flexjoint.scenarios.metrics import OPEN_LOOP_METRICS, VIBRATION_METRICS, vibration_metrics
 from flexjoint.scenarios.runner import prepare
 from flexjoint.scenarios.schema import load_scenario
 
@@ -75,6 +75,21 @@ def test_id_step_22V_reaches_the_plant_steady_state(tmp_path, fmu_dir, capsys) -
     assert set(metrics["runs"]["open_loop"]) - {"controller"} == set(OPEN_LOOP_METRICS)
     assert metrics["units"]["ring_frequency_hz"] == "Hz"
     assert "open_loop" in capsys.readouterr().out
+
+
+def test_vibration_and_effort_of_a_run_are_those_of_its_csv(tmp_path, fmu_dir) -> None:
+    text = (ROOT / "scenarios" / "fig9a_step_disturbance.toml").read_text()
+    path = write(tmp_path, text.replace("stop_time = 5.0", "stop_time = 2.5"), "fig9a.toml")
+    assert run_cli(path, "-o", tmp_path, "--fmu-dir", fmu_dir) == 0
+    metrics = json.loads((tmp_path / "fig9a_step_disturbance" / "metrics.json").read_text())
+    assert [metrics["units"][m] for m in VIBRATION_METRICS] == ["mrad", "mrad", "V"]
+    for run in ("fuzzy_pid", "pid"):
+        rows = read_csv(tmp_path / "fig9a_step_disturbance" / f"{run}.csv")
+        expected = vibration_metrics(rows["time"], rows["plant.theta1"] - rows["plant.theta2"],
+                                     rows["plant.e_a"], 2.0)
+        assert {m: metrics["runs"][run][m] for m in VIBRATION_METRICS} == pytest.approx(
+            expected, rel=1e-9)
+        assert metrics["runs"][run]["twist_peak_mrad"] > 10.0  # the load step rings the spring
 
 
 def test_same_seed_gives_byte_identical_csv(tmp_path, fmu_dir) -> None:

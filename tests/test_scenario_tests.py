@@ -218,7 +218,8 @@ def test_metrics_json_gives_units_and_the_papers_figures(tmp_path, fmu_dir) -> N
     document = json.loads((tmp_path / "fig8_step" / "metrics.json").read_text())
     assert document["units"] == {"overshoot_pct": "%", "rise_time_s": "s",
                                  "settling_time_s": "s", "steady_state_error_pct": "%",
-                                 "iae": "rad"}
+                                 "iae": "rad", "twist_peak_mrad": "mrad",
+                                 "twist_rms_mrad": "mrad", "effort_rms_v": "V"}
     assert document["runs"]["fuzzy_pid"]["paper"] == {"settling_time_s": 0.5,
                                                       "overshoot_pct": 0.0}
     assert "paper" not in document["runs"]["pid"]

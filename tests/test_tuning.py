@@ -94,7 +94,12 @@ def test_tuned_file_says_how_it_was_tuned(tmp_path, capsys):
     header = [line for line in out.read_text().splitlines() if line.startswith("#")]
     assert any("--population 5 --generations 1 --seed 1" in line for line in header)
     assert any("--noise-weight 2 --rms-limit 0.5 --start-from None" in line for line in header)
-    assert f"written: {out}: " in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"written: {out}: " in printed
+    # the report gives each case's vibration and effort beside its cost
+    [case] = [line for line in printed.splitlines() if line.startswith("case 1: cost ")]
+    assert all(f" {word} " in case for word in ("overshoot", "settling", "recovery",
+                                                  "twist peak", "twist RMS", "effort"))
 
 
 def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):

@@ -80,14 +80,31 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             on_generation=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"))
     output = args.output or Path(f"tuned_{args.controller}.toml")
     write_tuned(output, tuned, _provenance(args, tuned))
-    for case_number, cost in enumerate(tuned.case_costs(), start=1):
-        print(f"case {case_number}: cost {cost:.4f}")
+    for case_number, (cost, metrics) in enumerate(zip(tuned.case_costs(),
+                                                      tuned.case_metrics()), start=1):
+        print(f"case {case_number}: cost {cost:.4f}; {_shown(metrics)}")
     if tuned.plants is not None:
         print(f"robust cost (percentile {args.percentile:g} over {len(tuned.plants)} plants): "
               f"{tuned.result.cost:.4f}")
     params = ", ".join(f"{k} = {v:.6g}" for k, v in tuned.result.params.items())
     print(f"written: {output}: {params}")
     return 0
+
+
+_SHOWN = (("overshoot_pct", "overshoot", "%"), ("settling_time_s", "settling", "s"),
+          ("recovery_time_s", "recovery", "s"), ("rms_deviation_pct", "RMS under noise", "%"),
+          ("twist_peak_mrad", "twist peak", "mrad"), ("twist_rms_mrad", "twist RMS", "mrad"),
+          ("effort_rms_v", "effort", "V"))
+
+
+def _shown(metrics: dict) -> str:
+    """A case's metrics as the report prints them."""
+    cells = []
+    for name, label, unit in _SHOWN:
+        if name in metrics:
+            value = metrics[name]
+            cells.append(f"{label} {'never' if value is None else f'{value:.4g}'} {unit}")
+    return ", ".join(cells)
 
 
 def _provenance(args: argparse.Namespace, tuned: TunedController) -> str:

@@ -30,7 +30,9 @@ TITLE = "flexjoint scenario tests"
 HEADINGS = {"overshoot_pct": "overshoot", "rise_time_s": "rise time",
             "settling_time_s": "settling time", "steady_state_error_pct": "steady-state error",
             "iae": "IAE", "recovery_time_s": "recovery time",
-            "max_deviation_pct": "max deviation", "rms_deviation_pct": "RMS deviation"}
+            "max_deviation_pct": "max deviation", "rms_deviation_pct": "RMS deviation",
+            "twist_peak_mrad": "twist peak", "twist_rms_mrad": "twist RMS",
+            "effort_rms_v": "effort (RMS voltage change per step)"}
 DISPLAY = {"rad/s": ("deg/s", 180.0 / math.pi)}
 """SI unit -> (unit shown in the plots, factor), as the PNG plots show speeds."""
 SIGNALS = {"plant.omega2": "Speed of joint II (plant.omega2)",
@@ -161,7 +163,8 @@ def _metrics_table(scenario: Any, results: Sequence[Any]) -> str:
         return '<p class="note">No metrics (the scenario has no [metrics] output).</p>'
     output_unit = next((r.units[scenario.metrics_output] for r in results
                         if scenario.metrics_output in r.units), None)
-    head = "".join(f"<th>{_e(HEADINGS[m])} [{_e(metric_unit(m, output_unit) or '?')}]</th>"
+    head = "".join(f"<th>{_e(HEADINGS.get(m, m))} [{_e(metric_unit(m, output_unit) or '?')}]"
+                   "</th>"
                    for m in columns)
     rows = [(f'<table class="metrics"><thead><tr><th>run</th><th>controller</th>{head}'
              "</tr></thead><tbody>")]

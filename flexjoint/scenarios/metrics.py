@@ -17,9 +17,10 @@ import math
 
 import numpy as np
 
-__all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "OPEN_LOOP_METRICS", "disturbance_metrics",
-           "measured_metrics", "metric_unit", "noise_metrics", "open_loop_metrics",
-           "response_metrics", "settle_time", "step_metrics"]
+__all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "OPEN_LOOP_METRICS", "VIBRATION_METRICS",
+           "disturbance_metrics", "measured_metrics", "metric_unit", "noise_metrics",
+           "open_loop_metrics", "response_metrics", "settle_time", "step_metrics",
+           "vibration_metrics"]
 
 BAND = 0.02
 """Half-width of the settling band, a fraction of the setpoint (+-2 %)."""
@@ -28,14 +29,18 @@ OPEN_LOOP_METRICS = ("final_omega1_rad_s", "final_omega2_rad_s", "ring_frequency
                      "damping_ratio")
 """What an open-loop run of the plant shows (no setpoint): :func:`open_loop_metrics`."""
 
+VIBRATION_METRICS = ("twist_peak_mrad", "twist_rms_mrad", "effort_rms_v")
+"""The spring's vibration and the control effort (:func:`vibration_metrics`)."""
+
 METRIC_NAMES = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
                 "iae", "recovery_time_s", "max_deviation_pct", "rms_deviation_pct",
-                *OPEN_LOOP_METRICS)
+                *VIBRATION_METRICS, *OPEN_LOOP_METRICS)
 """Every metric a run may report, in table order."""
 
 METRIC_UNITS = {"overshoot_pct": "%", "rise_time_s": "s", "settling_time_s": "s",
                 "steady_state_error_pct": "%", "iae": None, "recovery_time_s": "s",
                 "max_deviation_pct": "%", "rms_deviation_pct": "%",
+                "twist_peak_mrad": "mrad", "twist_rms_mrad": "mrad", "effort_rms_v": "V",
                 "final_omega1_rad_s": "rad/s", "final_omega2_rad_s": "rad/s",
                 "ring_frequency_hz": "Hz", "damping_ratio": "1"}
 """The unit of each metric; ``iae``'s is the output's unit times s (see :func:`metric_unit`)."""
@@ -75,7 +80,9 @@ def metric_unit(name: str, output_unit: str | None) -> str | None:
 
 def measured_metrics(has_output: bool, disturbance: float | None, noise: float | None
                      ) -> tuple[str, ...]:
-    """The metrics :func:`response_metrics` reports for a run, in table order.
+    """The metrics a run with a setpoint reports, in table order: :func:`response_metrics`'s,
+    then :func:`vibration_metrics`' (from the plant's angles and voltage, which a run records
+    unless its scenario's ``record`` leaves them out).
 
     Parameters
     ----------
@@ -95,7 +102,7 @@ def measured_metrics(has_output: bool, disturbance: float | None, noise: float |
         names += ["recovery_time_s", "max_deviation_pct"]
     if noise is not None:
         names.append("rms_deviation_pct")
-    return tuple(names)
+    return (*names, *VIBRATION_METRICS)
 
 
 def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, float | None]:
@@ -303,3 +310,53 @@ def _maxima(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                        where=curvature != 0.0)
     step = t[1] - t[0] if len(t) > 1 else 0.0
     return t[inner] + offset * step, peak - 0.25 * (before - after) * offset
+
+
+def vibration_metrics(t: np.ndarray, twist: np.ndarray, e_a: np.ndarray,
+                      disturbance: float | None = None) -> dict[str, float]:
+    """The spring's vibration about its steady twist, and the control effort.
+
+    Both are measured where :func:`disturbance_metrics` measures (from the first event on,
+    the whole run without one).  There the steady twist is the mean of ``twist`` over the
+    last 10 %, and the vibration is the twist's departure from it from the moment it first
+    reaches it: the spring's wind-up to a new steady twist (from rest, or after a load
+    step) is left out; the twist that accelerates joint II past it, and the ringing, are not.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times (s), one row per communication point.
+    twist : numpy.ndarray
+        The spring's twist ``theta1 - theta2`` (rad).
+    e_a : numpy.ndarray
+        The voltage as the master records it (V): row ``k`` held over the step that ended at
+        ``t_k``, row 0 the start value.
+    disturbance : float, optional
+        Time of the first event (a step or the start of noise), s.
+
+    Returns
+    -------
+    dict
+        ``twist_peak_mrad`` and ``twist_rms_mrad``: the largest and the RMS departure of the
+        twist from its steady value (mrad; 0 when it never passes it); ``effort_rms_v``: the
+        RMS change of the voltage from one step to the next (V); without an event the first
+        command, from rest, is left out.
+    """
+    if disturbance is None:
+        part = np.ones(len(t), dtype=bool)
+        commands = e_a[1:]
+    else:
+        part = t >= disturbance - 1e-9
+        commands = e_a[part]
+    values, times = twist[part], t[part]
+    steady = float(np.mean(values[times >= times[0] + 0.9 * (times[-1] - times[0])]))
+    offset = values - steady
+    reached = np.flatnonzero(np.sign(offset) != np.sign(offset[0]))
+    swing = offset if offset[0] == 0.0 else (offset[reached[0]:] if reached.size else
+                                             np.zeros(1))
+    steps = np.diff(commands)
+    return {
+        "twist_peak_mrad": float(np.max(np.abs(swing))) * 1e3,
+        "twist_rms_mrad": math.sqrt(float(np.mean(swing * swing))) * 1e3,
+        "effort_rms_v": math.sqrt(float(np.mean(steps * steps))) if steps.size else 0.0,
+    }

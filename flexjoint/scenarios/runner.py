@@ -32,6 +32,7 @@ from flexjoint.scenarios.metrics import (
     metric_unit,
     open_loop_metrics,
     response_metrics,
+    vibration_metrics,
 )
 from flexjoint.scenarios.schema import Run, Scenario, load_scenario
 
@@ -189,13 +190,19 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray, plant: str | Non
     -------
     dict
         With a setpoint and a metrics output,
-        :func:`flexjoint.scenarios.metrics.response_metrics`; without, and with both speeds
-        of ``plant`` recorded, :func:`flexjoint.scenarios.metrics.open_loop_metrics`; else
-        empty.
+        :func:`flexjoint.scenarios.metrics.response_metrics`, and with ``plant``'s angles and
+        voltage recorded :func:`flexjoint.scenarios.metrics.vibration_metrics`; without, and
+        with both speeds of ``plant`` recorded,
+        :func:`flexjoint.scenarios.metrics.open_loop_metrics`; else empty.
     """
     if scenario.metrics_output is not None and scenario.setpoint is not None:
-        return response_metrics(rows["time"], rows[scenario.metrics_output],
-                                scenario.setpoint.value, run.first_event(), run.noise_start())
+        metrics = response_metrics(rows["time"], rows[scenario.metrics_output],
+                                   scenario.setpoint.value, run.first_event(), run.noise_start())
+        signals = tuple(f"{plant}.{name}" for name in ("theta1", "theta2", "e_a"))
+        if plant is not None and set(signals) <= set(rows.dtype.names):
+            metrics.update(vibration_metrics(rows["time"], rows[signals[0]] - rows[signals[1]],
+                                             rows[signals[2]], run.first_event()))
+        return metrics
     speeds = (f"{plant}.omega1", f"{plant}.omega2")
     if plant is None or not set(speeds) <= set(rows.dtype.names):
         return {}

@@ -42,7 +42,8 @@ HEADINGS = {"overshoot_pct": "overshoot %", "rise_time_s": "rise s",
             "settling_time_s": "settling s", "steady_state_error_pct": "ss error %",
             "iae": "IAE rad", "recovery_time_s": "recovery s",
             "max_deviation_pct": "max dev %", "rms_deviation_pct": "rms dev %",
-            "final_omega1_rad_s": "omega1 end rad/s", "final_omega2_rad_s": "omega2 end rad/s",
+            "twist_peak_mrad": "twist peak mrad", "twist_rms_mrad": "twist rms mrad",
+            "effort_rms_v": "effort V", "final_omega1_rad_s": "omega1 end rad/s", "final_omega2_rad_s": "omega2 end rad/s",
             "ring_frequency_hz": "ring Hz", "damping_ratio": "damping"}
 
 

@@ -38,11 +38,11 @@ from scipy.stats import qmc
 
 from flexjoint.cosim.events import first_step_at
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
-from flexjoint.scenarios.metrics import BAND, response_metrics
+from flexjoint.scenarios.metrics import BAND, response_metrics, vibration_metrics
 
 __all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms",
-           "TuningCase", "TuningResult", "case_cost", "case_events", "response_cost",
-           "response_cost_floor", "robust_cost", "simulate_loop", "tune"]
+           "TuningCase", "TuningResult", "case_cost", "case_events", "case_metrics",
+           "response_cost", "response_cost_floor", "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""
@@ -67,7 +67,8 @@ PID_EQUIVALENT = {"s_Kp": 0.0, "s_Ki": 0.0, "s_Kd": 0.0}
 FIXED = {"u_max": 24.0}
 """Parameters the tuner does not search."""
 
-LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd")
+LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd", "theta1",
+               "theta2")
 """The signals :func:`simulate_loop` records, after ``time``."""
 
 
@@ -129,6 +130,24 @@ def case_events(case: TuningCase) -> tuple[float | None, float | None]:
     load_step = min((when for when, _ in case.disturbances), default=None)
     first_event = min((w for w in (load_step, case.noise_start) if w is not None), default=None)
     return load_step, first_event
+
+
+def case_metrics(controller: str, params: Mapping[str, float], case: TuningCase
+                 ) -> dict[str, float | None]:
+    """The metrics of one case for one parameter set: the response's, the spring's
+    vibration and the control effort (:mod:`flexjoint.scenarios.metrics`)."""
+    loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
+                      case.plant_params)
+    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
+                         case.measurement_noise)
+    _, first_event = case_events(case)
+    t = rows["time"]
+    metrics = response_metrics(t, rows["omega2"], case.omega_ref, disturbance=first_event,
+                               noise=case.noise_start)
+    commands = np.r_[0.0, rows["e_a"][:-1]]  # as the master records them, a row later
+    metrics.update(vibration_metrics(t, rows["theta1"] - rows["theta2"], commands,
+                                     first_event))
+    return metrics
 
 
 def response_cost(case: TuningCase, t: np.ndarray, y: np.ndarray,
@@ -361,7 +380,7 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
     e_a, gains = 0.0, (0.0,) * 6
     rows = []
     for k in range(steps + 1):
-        _, omega1, _, omega2, _ = loop.plant.state_list()
+        theta1, omega1, theta2, omega2, _ = loop.plant.state_list()
         if k < steps:
             seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
             out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
@@ -369,7 +388,8 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
                 rows += [(j * h, *[math.nan] * len(LOOP_RECORD)) for j in range(k, steps + 1)]
                 break
             e_a, gains = out.e_a, out.gains
-        rows.append((k * h, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3]))
+        rows.append((k * h, omega1, omega2, e_a, gains[3], gains[4], gains[5], *gains[:3],
+                     theta1, theta2))
     return np.array(rows, dtype=[("time", float)] + [(n, float) for n in LOOP_RECORD])
 
 

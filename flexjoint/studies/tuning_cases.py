@@ -33,6 +33,7 @@ from flexjoint.studies.tuning import (
     TuningCase,
     TuningResult,
     case_cost,
+    case_metrics,
     tune,
 )
 
@@ -56,6 +57,12 @@ class TunedController:
     def case_costs(self) -> list[float]:
         """The cost of the tuned parameters on each case (at the case's own plant)."""
         return [case_cost(self.result.controller, self.result.params, case, self.noise)
+                for case in self.cases]
+
+    def case_metrics(self) -> list[dict[str, float | None]]:
+        """The metrics of the tuned parameters on each case (at the case's own plant): the
+        response's, the spring's vibration and the control effort."""
+        return [case_metrics(self.result.controller, self.result.params, case)
                 for case in self.cases]
 
 
