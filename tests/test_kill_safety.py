@@ -39,6 +39,8 @@ from typing import Any
 
 import pytest
 
+from flexjoint.atomic import MARKER
+
 ROOT = Path(__file__).resolve().parents[1]
 KILLS = 5
 """Kills per command into the location holding the previous complete output."""
@@ -81,7 +83,7 @@ COMMANDS = (
     Command("identify", lambda work, out, fmus: [
         "identify", str(work / "data.csv"), "-o", str(out / "params.toml"),
         "--plot", str(out / "plots")],
-        units=("params.toml", "plots/fig4_joint1.png", "plots/fig5_joint2.png"),
+        units=("params.toml", "plots"),
         prepare=_experiment),
     Command("sweep", lambda work, out, fmus: [
         "sweep", str(ROOT / "scenarios" / "fig8_step.toml"), "--vary", "plant.K=0.7:1.3",
@@ -198,7 +200,7 @@ def _snapshot(out: Path) -> Snapshot:
     while pending:
         for path in sorted(pending.pop().iterdir()):
             relative = path.relative_to(out).as_posix()
-            if path.name.startswith("."):
+            if path.name.startswith(".") and path.name != MARKER:  # the marker is an output
                 assert TEMPORARY.match(path.name), f"{relative}: unexpected hidden name"
                 snapshot.temporary.add(relative)
             elif path.is_dir():

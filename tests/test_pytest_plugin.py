@@ -67,7 +67,8 @@ def test_baseline_items_with_the_option(tmp_path, fmu_dir, capsys) -> None:
     stiffer = pytest_on(tmp_path, fmu_dir, f"--flexjoint-baseline={base}")
     assert stiffer.returncode == 1
     assert stiffer.stdout.splitlines()[-1].strip("= ").startswith("3 failed, 2 passed in ")
-    assert stiffer.stdout.count("plant.omega2 outside the tube in") == 2
+    failures = stiffer.stdout.split("short test summary info")[0]  # its lines follow the width
+    assert failures.count("plant.omega2 outside the tube in") == 2
 
 
 @pytest.mark.slow
@@ -87,4 +88,12 @@ def test_the_shipped_scenarios_hold(fmu_dir) -> None:
                            "no:cacheprovider", f"--flexjoint-fmu-dir={fmu_dir}", "-q"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert done.stdout.splitlines()[-1].startswith("14 passed in ")
+    listed = subprocess.run([sys.executable, "-m", "pytest", "scenarios/", "-p",
+                             "no:cacheprovider", f"--flexjoint-fmu-dir={fmu_dir}", "-q",
+                             "--collect-only"], cwd=ROOT, capture_output=True, text=True,
+                            timeout=300, check=False)
+    items = [line for line in listed.stdout.splitlines() if "::" in line]
+    scenarios = {Path(item.split("::")[0]).name for item in items}
+    assert {"fig8_step.toml", "fig9a_step_disturbance.toml", "fig9b_white_noise.toml",
+            "fig10_rig.toml"} <= scenarios, scenarios
+    assert done.stdout.splitlines()[-1].startswith(f"{len(items)} passed in ")  # every one
