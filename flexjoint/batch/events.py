@@ -43,6 +43,10 @@ def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.nda
     """
     if counts is None:  # the squarings of each 1-norm, the sum over rows as expm sums it
         counts = _squarings(np.max(np.sum(np.abs(matrices), axis=1), axis=1))
+    most = int(counts.max(initial=0))
+    if most == 0:  # the common case inside a step: no scaling, no squaring
+        u, v = _pade13_parts(matrices)
+        return np.linalg.solve(v - u, v + u)
     result = np.empty_like(matrices)
     special = counts > expm.PLAIN_SQUARINGS
     for lane in np.flatnonzero(special).tolist():
@@ -66,6 +70,8 @@ def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.nda
 def _squarings(norms: np.ndarray) -> np.ndarray:
     """:func:`expm.squarings` of each norm (the core's own function where ``log2`` is within
     rounding of a whole number, so that ``ceil`` cannot differ)."""
+    if not (norms > expm._THETA13).any():
+        return np.zeros(len(norms), dtype=int)
     with np.errstate(divide="ignore"):
         powers = np.log2(norms / expm._THETA13)
     counts = np.where(norms > expm._THETA13, np.ceil(powers), 0.0).astype(int)
