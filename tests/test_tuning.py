@@ -214,7 +214,7 @@ def test_the_batch_search_is_the_scalar_search(controller, plants):
     assert {n: batch.params[n] for n in params} == params
 
 
-def test_the_cost_floor_never_exceeds_the_cost():
+def test_the_cost_floor_never_exceeds_the_cost_and_meets_it_at_the_end():
     noise = np.random.default_rng(3).normal(0.0, 0.15, 400)
     cases = [TuningCase(REF, 2.0, disturbances=((1.0, -1e-3),)),
              TuningCase(REF, 2.0, measurement_noise=noise, noise_start=0.8)]
@@ -227,6 +227,7 @@ def test_the_cost_floor_never_exceeds_the_cost():
             floors = [response_cost_floor(case, t[:k], y[:k, None], NoiseTerms(1.0, limit=0.05))
                       [0] for k in range(1, len(t) + 1, 37)]
             assert all(f <= full for f in floors)
-            assert max(floors) > 0.3 * full  # not a trivial bound
+            # with every row known it is the cost itself, a hair below
             last = response_cost_floor(case, t, y[:, None], NoiseTerms(1.0, limit=0.05))[0]
             assert last <= full
+            assert last == pytest.approx(full, rel=1e-8)

@@ -216,17 +216,19 @@ def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
     load_step, first_event = case_events(case)
     step = t < first_event - 1e-9 if first_event is not None else np.ones(len(t), bool)
     error = np.abs(r - y)
+    rows = round(case.stop_time / case.h) + 1
+    whole = len(t) >= rows  # every row of the run known
     floor = np.sum(t[step, None] * error[step], axis=0) * case.h / scale
     if step.any():
-        last = np.flatnonzero(step)[-1]
         floor += 0.5 * np.maximum(0.0, np.max(math.copysign(1.0, r) * (y[step] - r), axis=0)
                                   ) / scale * 100.0
-        floor += np.where(error[last] > band, min(t[last] - t[0], UNSETTLED), 0.0)
+        floor += _entry_floor(t[step], error[step], band, t[0], whole or not step[-1])
     if load_step is not None:
         after = t >= first_event - 1e-9
         if after.any():
             floor += 0.05 * np.max(error[after], axis=0) / scale * 100.0
-            floor += np.where(error[-1] > band, min(t[-1] - first_event, UNSETTLED), 0.0)
+            floor += np.maximum(0.0, _entry_floor(t[after], error[after], band, first_event,
+                                                  whole))
     if case.noise_start is not None:
         total = round(case.stop_time / case.h) + 1 - first_step_at(case.noise_start, 0.0, case.h)
         after = t >= case.noise_start - 1e-9
@@ -235,6 +237,30 @@ def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
         floor += noise.weight * rms + LIMIT_PENALTY * excess
     floor *= 1.0 - 1e-9
     return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
+
+
+def _entry_floor(t: np.ndarray, error: np.ndarray, band: float, start: float, complete: bool
+                 ) -> np.ndarray:
+    """A lower bound of a settling (or recovery) time from ``start``, from the rows so far
+    of the part it is measured on: the last entry into the band so far
+    (:func:`flexjoint.scenarios.metrics.settle_time`, which a later exit only delays), or the
+    time now while outside it (``UNSETTLED`` once the part is ``complete``: it never
+    settles); at most ``UNSETTLED``."""
+    now = t[-1]
+    deviation = error - band
+    outside = deviation > 0.0
+    count = len(t)
+    last = count - 1 - np.argmax(outside[::-1], axis=0)  # last row outside (if any)
+    anywhere = outside.any(axis=0)
+    entry = np.full(error.shape[1], t[0])
+    inside_now = anywhere & (last < count - 1)
+    lanes = np.flatnonzero(inside_now)
+    if lanes.size:
+        k = last[lanes]
+        d0, d1 = deviation[k, lanes], deviation[k + 1, lanes]
+        entry[lanes] = t[k] + (t[k + 1] - t[k]) * d0 / (d0 - d1)
+    entry = np.where(anywhere & ~inside_now, start + UNSETTLED if complete else now, entry)
+    return np.minimum(entry - start, UNSETTLED)
 
 
 def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
