@@ -33,7 +33,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="the scenario file (TOML) whose runs every sample runs")
     parser.add_argument("--vary", action="append", required=True, metavar="NAME=LOW:HIGH",
                         help="a parameter range: factors of the nominal value "
-                             "(plant.K=0.7:1.3) or SI values (plant.K=abs:0.05:0.09), or a "
+                             "(plant.K=0.7:1.3) or SI values (plant.K=abs:0.0013:0.0024), or a "
                              "list of values drawn in equal shares (enc2.smoothing=abs:1,2,4,8: "
                              "for a parameter that must hold a whole number); repeat for more "
                              "parameters")

@@ -79,7 +79,7 @@ def format_summary(summary: dict[str, Any]) -> str:
             fractions = [data["specs"][s] for s in summary["specs"]]
             if len(summary["specs"]) > 1:
                 fractions.append(data["all_specs"])
-            spec_rows.append([run, *(f"{100 * f:.0f} %" for f in fractions)])
+            spec_rows.append([run, *(f"{100 * f:.1f} %" for f in fractions)])
         lines += ["", *_table(spec_rows)]
     if summary["failed_samples"]:
         lines.append(f"samples an FMU refused: {summary['failed_samples']} (see samples.csv)")

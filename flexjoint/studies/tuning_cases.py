@@ -97,7 +97,9 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
     percentile : float
         Percentile of the cost over the plants, 0..100 (100: the worst plant).
     workers : int, optional
-        Processes evaluating candidates (robust tuning; default: the number of cores).
+        Processes evaluating candidates (default: the number of cores; 1: this process
+        alone).  Worker processes import the main script anew, so a script that calls this
+        with more than one worker must do it under ``if __name__ == "__main__":``.
     on_generation : callable, optional
         Called after each generation with (generation, best cost).
 
