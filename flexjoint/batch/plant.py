@@ -48,15 +48,21 @@ together; fewer are stepped one by one by their integrators (the same numbers, a
 this count a stack of matrices costs more than the matrices one by one)."""
 
 _JOINTS = (0, 1)
-_OMEGA = list(core._OMEGA)
+
+
+def _pair(first: int, second: int) -> slice:
+    """The rows ``first`` and ``second`` of the core's step matrix as a slice (a view)."""
+    return slice(first, second + 1, second - first)
+
+
 # rows of the core's step matrix, per joint: guard quantities of a sliding and a stuck joint
-_SLIDING = {"start": [core._OMEGA_0 + j for j in _JOINTS], "end": _OMEGA,
-            "slope_start": [core._RATE_0 + j for j in _JOINTS],
-            "slope_end": [core._RATE_END + j for j in _JOINTS]}
-_STUCK = {"start": [core._TORQUE_0 + j for j in _JOINTS],
-          "end": [core._TORQUE_END + j for j in _JOINTS],
-          "slope_start": [core._TORQUE_RATE_0 + j for j in _JOINTS],
-          "slope_end": [core._TORQUE_RATE_END + j for j in _JOINTS]}
+_SLIDING = {"start": _pair(core._OMEGA_0, core._OMEGA_0 + 1), "end": _pair(*core._OMEGA),
+            "slope_start": _pair(core._RATE_0, core._RATE_0 + 1),
+            "slope_end": _pair(core._RATE_END, core._RATE_END + 1)}
+_STUCK = {"start": _pair(core._TORQUE_0, core._TORQUE_0 + 1),
+          "end": _pair(core._TORQUE_END, core._TORQUE_END + 1),
+          "slope_start": _pair(core._TORQUE_RATE_0, core._TORQUE_RATE_0 + 1),
+          "slope_end": _pair(core._TORQUE_RATE_END, core._TORQUE_RATE_END + 1)}
 
 
 class PlantLanes:
@@ -146,7 +152,7 @@ class PlantLanes:
         z = self.z
         z[:, 5] = e_a
         z[:, 6] = tau_d2
-        omega = z[:, _OMEGA]
+        omega = z[:, _SLIDING["end"]]  # omega1, omega2 (a view)
         if self.sliding and (omega != 0.0).all():
             modes = np.where(omega > 0.0, 1.0, -1.0)
         else:

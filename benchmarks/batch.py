@@ -1,0 +1,161 @@
+"""The batch engine: its lanes against the scalar loop, and its speed against the FMU engine.
+
+Prints, measured in the same run:
+
+* the lane-by-lane error: the largest difference (rad/s) of the speeds of joints I and II
+  between each lane of one batch and the scalar closed loop
+  (:class:`flexjoint.fmu.loop.closed_loop.ClosedLoop`, itself the FMUs through the master),
+  over the runs of Figs. 8, 9a and 9b, for both controllers, on lanes that stick, slip and
+  saturate (target <= 1e-9);
+* samples per second of a sweep of Fig. 8 (three runs per sample) and of Fig. 9a (two) over
+  K and J2 within +-30 %, each engine on one worker (this process): the FMU engine on
+  ``--fmu-samples`` samples (its time per sample does not depend on their number), the batch
+  engine on ``--samples`` (default 1,000), in CPU seconds (``time.process_time``: a shared
+  machine's load changes the wall time of each by a factor of several, not its CPU time)
+  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50);
+* the wall time of a sweep of Fig. 9a over 10,000 plants on the batch engine with the
+  default pool (one worker per core; target under 5 minutes on 2 cores).
+
+Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT)]
+
+import numpy as np
+from flexjoint.fmu.controller.tuned import FUZZY_TUNED, PID_TUNED
+
+from flexjoint.batch.loop import BatchLoop
+from flexjoint.build import FMU_DIR
+from flexjoint.cli.ranges import parse_vary
+from flexjoint.cosim.noise import white_noise
+from flexjoint.fmu.loop.closed_loop import ClosedLoop
+from flexjoint.process_exit import run_then_exit
+from flexjoint.scenarios.runner import prepare
+from flexjoint.studies.batch_runs import exact_start_values
+from flexjoint.studies.executors import LocalPool, run_in_process
+from flexjoint.studies.sweep import make_plan, nominal_value, sample_table
+from flexjoint.studies.tuning import simulate_loop
+
+REF = math.radians(2000.0)
+H = 0.005
+TUNED = {"FuzzyPID": FUZZY_TUNED, "PID": PID_TUNED}
+LANES = {  # name -> (plant parameters, controller parameters over the shipped ones)
+    "nominal": ({}, {}),
+    "K -30 %, J2 +30 %": ({"K": 0.7 * 0.00183, "J2": 1.3 * 2e-5}, {}),
+    "K +30 %, J2 -30 %": ({"K": 1.3 * 0.00183, "J2": 0.7 * 2e-5}, {}),
+    "stick-slip (f2 x7, slow PI)": ({"f2": 0.01}, {"Kp0": 0.2, "Ki0": 150.0, "Kd0": 0.0,
+                                                   "k_sync": 0.0, "tau_de": 0.0}),
+    "joint II stops (f1 = 4 N.m)": ({"f1": 4.0}, {}),
+    "saturated (u_max 6 V)": ({}, {"u_max": 6.0}),
+    "no friction": ({"f1": 0.0, "f2": 0.0}, {}),
+    "high gains": ({}, {"Kp0": 5.0, "Kd0": 0.2, "tau_de": 0.0}),
+}
+RUNS = {"fig8": (10.0, None, None), "fig9a": (5.0, 2.0, None), "fig9b": (5.0, None, 2.0)}
+SCENARIOS = {"fig8": "fig8_step.toml", "fig9a": "fig9a_step_disturbance.toml"}
+
+
+def lane_errors() -> dict[tuple[str, str], list[float]]:
+    """(controller, run) -> each lane's largest speed difference from the scalar loop."""
+    out = {}
+    for controller, shipped in TUNED.items():
+        params = [{**shipped, **c} for _, c in LANES.values()]
+        plants = [p for p, _ in LANES.values()]
+        for run, (stop, load_at, noise_at) in RUNS.items():
+            steps = round(stop / H)
+            tau = np.zeros(steps)
+            disturbances = ()
+            if load_at is not None:
+                tau[round(load_at / H):] = -1e-3
+                disturbances = ((load_at, -1e-3),)
+            noise = None
+            if noise_at is not None:
+                noise = np.zeros((steps, len(plants)))
+                k = round(noise_at / H)
+                for lane in range(len(plants)):
+                    noise[k:, lane] = white_noise(math.radians(1.0) ** 2 * 0.4, H, steps - k,
+                                                  lane)
+            batch = BatchLoop(controller, params, plants, H).run(
+                steps, omega_ref=REF, tau_d2=tau, noise_omega2=noise,
+                record=("omega1", "omega2"))
+            errors = []
+            for lane in range(len(plants)):
+                rows = simulate_loop(ClosedLoop(controller, params[lane], plants[lane]), REF,
+                                     stop, H, disturbances,
+                                     None if noise is None else noise[:, lane])
+                errors.append(max(float(np.max(np.abs(batch.signals[name][:, lane]
+                                                      - rows[name])))
+                                  for name in ("omega1", "omega2")))
+            out[controller, run] = errors
+    return out
+
+
+def plan_for(name: str, samples: int, engine: str, chunk: int = 500):
+    """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``."""
+    [(scenario, infos)] = prepare([ROOT / "scenarios" / SCENARIOS[name]], FMU_DIR)
+    variations = [parse_vary("plant.K=0.7:1.3"), parse_vary("plant.J2=0.7:1.3")]
+    nominals = [nominal_value(scenario, infos, v.name) for v in variations]
+    values = sample_table(variations, nominals, samples, seed=1)
+    if engine == "batch":
+        infos = exact_start_values(infos)
+    return make_plan(scenario, infos, [v.name for v in variations], values, engine=engine,
+                     chunk=chunk)
+
+
+def rate(plan, workers: int) -> tuple[float, float]:
+    """Samples per second and seconds of the whole sweep on a fresh pool."""
+    start = time.perf_counter()
+    LocalPool(workers).run(plan)
+    seconds = time.perf_counter() - start
+    return plan.count / seconds, seconds
+
+
+def cpu_rate(plan) -> tuple[float, float, float]:
+    """Samples per CPU second, CPU seconds and wall seconds of the sweep in this process."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    run_in_process(plan)
+    cpu = time.process_time() - cpu
+    return plan.count / cpu, cpu, time.perf_counter() - wall
+
+
+def main() -> None:
+    """Measure and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=1000,
+                        help="samples of the batch engine's sweeps (default 1000)")
+    parser.add_argument("--fmu-samples", type=int, default=40,
+                        help="samples of the FMU engine's sweeps (default 40)")
+    parser.add_argument("--study", type=int, default=10000,
+                        help="plants of the Fig. 9a study (default 10000; 0: skip it)")
+    args = parser.parse_args()
+    errors = lane_errors()
+    print("largest speed difference between each lane and the scalar loop (rad/s):")
+    print(f"{'lane':30s} " + " ".join(f"{c[:5]}-{r:5s}" for c, r in errors))
+    for lane, name in enumerate(LANES):
+        print(f"{name:30s} " + " ".join(f"{values[lane]:11.1e}" for values in errors.values()))
+    worst = max(max(values) for values in errors.values())
+    print(f"worst {worst:.1e} rad/s (target <= 1e-9)\n")
+    for name in SCENARIOS:
+        fmu_rate, fmu_cpu, fmu_wall = cpu_rate(plan_for(name, args.fmu_samples, "fmu"))
+        batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch"))
+        print(f"{name}, one worker each: FMU engine {fmu_rate:6.2f} samples per CPU second "
+              f"({args.fmu_samples} in {fmu_cpu:.1f} s CPU, {fmu_wall:.1f} s wall), batch "
+              f"engine {batch_rate:6.1f} ({args.samples} in {batch_cpu:.1f} s CPU, "
+              f"{batch_wall:.1f} s wall): ratio {batch_rate / fmu_rate:5.1f} (target >= 50)")
+    if args.study:
+        plan = plan_for("fig9a", args.study, "batch")
+        _, seconds = rate(plan, 0)
+        print(f"\nfig9a over {args.study} plants, batch engine, one worker per core: "
+              f"{seconds:.0f} s (target < 300 s)")
+
+
+if __name__ == "__main__":
+    run_then_exit(main)
