@@ -64,8 +64,10 @@ def test_the_batch_engine_equals_the_fmu_engine_on_fig9a(fmu_dir: Path, tmp_path
     assert batch["summary"] == fmu["summary"]
 
 
-@pytest.mark.parametrize("source, stop", [("fig8_step.toml", 1.0), ("fig9b_white_noise.toml", 2.6),
-                                          ("fig9a_step_disturbance.toml", 2.4)])
+@pytest.mark.parametrize("source, stop", [
+    pytest.param("fig8_step.toml", 1.0, marks=pytest.mark.slow),
+    pytest.param("fig9b_white_noise.toml", 2.6, marks=pytest.mark.slow),
+    ("fig9a_step_disturbance.toml", 2.4)])
 def test_the_batch_engine_equals_the_fmu_engine(fmu_dir: Path, tmp_path: Path, source: str,
                                                 stop: float) -> None:
     """Fig. 8's three runs (the uncontrolled joint's steady-state voltage from each lane's

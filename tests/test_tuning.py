@@ -202,8 +202,9 @@ def _scalar_search(controller, cases, population, maxiter, seed, plants=None):
     return dict(zip(names, result.x.tolist())), float(result.fun)
 
 
-@pytest.mark.parametrize(("controller", "plants"), [("PID", None), ("FuzzyPID", None),
-                                                    ("PID", PLANTS[:2])])
+@pytest.mark.parametrize(("controller", "plants"), [
+    ("PID", None), pytest.param("FuzzyPID", None, marks=pytest.mark.slow),
+    pytest.param("PID", PLANTS[:2], marks=pytest.mark.slow)])
 def test_the_batch_search_is_the_scalar_search(controller, plants):
     """Same seed, same result: every trial that could replace its parent runs whole, and
     each lane is the scalar loop."""
