@@ -232,3 +232,47 @@ def test_the_cost_floor_never_exceeds_the_cost_and_meets_it_at_the_end():
             last = response_cost_floor(case, t, y[:, None], NoiseTerms(1.0, limit=0.05))[0]
             assert last <= full
             assert last == pytest.approx(full, rel=1e-8)
+
+
+def test_a_case_limit_costs_100_per_unit_above_it_and_the_floor_keeps_below():
+    """A limit adds 100 x the excess of the metric over it (metrics computed here), nothing
+    below it; the cost floor with limits stays below the cost and meets it at the end."""
+    from flexjoint.scenarios.metrics import response_metrics
+
+    base = TuningCase(REF, 2.0, disturbances=((1.0, -1e-3),))
+    params = {**PID_DEFAULTS, "Kp0": 1.2}  # overshoots by some 19 %, settles late
+    rows = simulate_loop(ClosedLoop("PID", params), REF, base.stop_time, base.h,
+                         base.disturbances)
+    t, y = rows["time"], rows["omega2"]
+    m = response_metrics(t, y, REF, disturbance=1.0)
+    limits = (("settling_time_s", 0.1), ("overshoot_pct", 50.0),
+              ("max_deviation_pct", m["max_deviation_pct"] / 2))
+    held = TuningCase(REF, 2.0, disturbances=((1.0, -1e-3),), limits=limits)
+    excess = (m["settling_time_s"] - 0.1) + m["max_deviation_pct"] / 2
+    assert m["settling_time_s"] > 0.1 and m["overshoot_pct"] < 50.0
+    assert response_cost(held, t, y) == pytest.approx(response_cost(base, t, y) + 100 * excess,
+                                                      rel=1e-12)
+    full = response_cost(held, t, y)
+    floors = [response_cost_floor(held, t[:k], y[:k, None])[0] for k in range(1, len(t), 23)]
+    assert all(f <= full for f in floors)
+    assert response_cost_floor(held, t, y[:, None])[0] == pytest.approx(full, rel=1e-8)
+
+
+def test_hold_requirements_reads_the_metric_maxima_and_refuses_what_it_cannot_hold(tmp_path):
+    from flexjoint.errors import UserError
+    from flexjoint.scenarios.schema import load_scenario
+    from flexjoint.studies.tuning_cases import tuning_cases
+
+    text = Path("scenarios/tune_nominal.toml").read_text()
+    held = tmp_path / "held.toml"
+    held.write_text(text + '\n[[requirements]]\nmetric = "overshoot_pct"\nmax = 1.0\n'
+                    '\n[[requirements]]\nmetric = "settling_time_s"\nmax = 300.0\n'
+                    'unit = "ms"\n\n[[requirements]]\nsignal = "plant.e_a"\nmin = -24.0\n'
+                    'max = 24.0\nunit = "V"\n')
+    cases = tuning_cases(load_scenario(held), "PID", hold_requirements=True)
+    assert cases[0].limits == (("overshoot_pct", 1.0), ("settling_time_s", pytest.approx(0.3)))
+    assert tuning_cases(load_scenario(held), "PID")[0].limits == ()
+    low = tmp_path / "low.toml"
+    low.write_text(text + '\n[[requirements]]\nmetric = "settling_time_s"\nmin = 0.1\n')
+    with pytest.raises(UserError, match=r"low.toml: requirements\[1\].*holds a metric to a max"):
+        tuning_cases(load_scenario(low), "PID", hold_requirements=True)

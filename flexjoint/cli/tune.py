@@ -46,6 +46,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         help="a parameter file ([PID] or [FuzzyPID]) put into the initial "
                              "population; a PID's values start the fuzzy PID from the "
                              "equivalent fuzzy PID (scales 0), so it ends no worse on the cost")
+    parser.add_argument("--hold-requirements", action="store_true",
+                        help="hold each run to its scenario's [[requirements]] on metrics "
+                             "(max of overshoot, settling, recovery, deviation, RMS), on "
+                             "every sampled plant: each percent or second above costs 100")
     robust = parser.add_argument_group(
         "robust tuning", "optimise the worst case (or a percentile) of the cost over a fixed "
         "set of plants sampled within ranges (Latin hypercube, the same --seed)")
@@ -76,13 +80,14 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             generations=args.generations, seed=args.seed, noise_weight=args.noise_weight,
             rms_limit=args.rms_limit, start_from=args.start_from, robust=args.robust,
             variations=variations, plants=args.plants, percentile=args.percentile,
-            workers=args.workers,
+            workers=args.workers, hold_requirements=args.hold_requirements,
             on_generation=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"))
     output = args.output or Path(f"tuned_{args.controller}.toml")
     write_tuned(output, tuned, _provenance(args, tuned))
     for case_number, (cost, metrics) in enumerate(zip(tuned.case_costs(),
                                                       tuned.case_metrics()), start=1):
-        print(f"case {case_number}: cost {cost:.4f}; {_shown(metrics)}")
+        print(f"case {case_number}: cost {cost:.4f}; {_shown(metrics)}"
+              f"{_held(tuned.cases[case_number - 1].limits, metrics)}")
     if tuned.plants is not None:
         print(f"robust cost (percentile {args.percentile:g} over {len(tuned.plants)} plants): "
               f"{tuned.result.cost:.4f}")
@@ -107,6 +112,16 @@ def _shown(metrics: dict) -> str:
     return ", ".join(cells)
 
 
+def _held(limits: tuple[tuple[str, float], ...], metrics: dict) -> str:
+    """The limits a case is held to, each with whether the tuned response meets it."""
+    cells = []
+    for metric, limit in limits:
+        value = metrics.get(metric)
+        met = value is not None and value <= limit
+        cells.append(f"{metric} <= {limit:g} {'met' if met else 'NOT met'}")
+    return f"; held to {', '.join(cells)}" if cells else ""
+
+
 def _provenance(args: argparse.Namespace, tuned: TunedController) -> str:
     """The parameter file's header: the command that made it, and the cost it reached."""
     lines = [(f"flexjoint tune --controller {args.controller} --population {args.population} "
@@ -121,4 +136,6 @@ def _provenance(args: argparse.Namespace, tuned: TunedController) -> str:
     if args.noise_weight != NOISE_WEIGHT or args.start_from or args.rms_limit:
         lines.append(f"--noise-weight {args.noise_weight:g} --rms-limit {args.rms_limit} "
                      f"--start-from {args.start_from}")
+    if args.hold_requirements:
+        lines.append("--hold-requirements")
     return "\n".join(lines)

@@ -8,6 +8,8 @@ of the FMUs, without FMI):
 ``    + recovery_time_s + 0.05 * max_deviation_pct``  (cases with a load step)
 ``    + NOISE_WEIGHT * rms_deviation_pct``  (cases with noise on the measured speed, RMS
 after it starts; ``+ 100 * (rms_deviation_pct - limit)`` above a limit, if one is set)
+``    + 100 * (metric - limit)``  for each of the case's limits a metric exceeds (its
+scenario's requirements, ``flexjoint tune --hold-requirements``)
 
 where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
 the times and percentages are those of :mod:`flexjoint.scenarios.metrics` (a response that never
@@ -40,8 +42,8 @@ from flexjoint.cosim.events import first_step_at
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.scenarios.metrics import BAND, response_metrics, vibration_metrics
 
-__all__ = ["BOUNDS", "FIXED", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT", "NoiseTerms",
-           "TuningCase", "TuningResult", "case_cost", "case_events", "case_metrics",
+__all__ = ["BOUNDS", "FIXED", "LIMITABLE", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT",
+           "NoiseTerms", "TuningCase", "TuningResult", "case_cost", "case_events", "case_metrics",
            "response_cost", "response_cost_floor", "robust_cost", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
@@ -59,7 +61,12 @@ NOISE_WEIGHT = 1.0
 """Weight of the RMS deviation (%) under measurement noise in the cost."""
 
 LIMIT_PENALTY = 100.0
-"""Cost of each percent of RMS deviation above a limit (:class:`NoiseTerms`)."""
+"""Cost of each percent (or second) above a limit: the RMS deviation's
+(:class:`NoiseTerms`), a case's limits (:attr:`TuningCase.limits`)."""
+
+LIMITABLE = ("overshoot_pct", "settling_time_s", "recovery_time_s", "max_deviation_pct",
+             "rms_deviation_pct")
+"""The metrics a tuning case can be held to an upper limit on (percent or seconds)."""
 
 PID_EQUIVALENT = {"s_Kp": 0.0, "s_Ki": 0.0, "s_Kd": 0.0}
 """With these scales the fuzzy PID's gains stay at Kp0, Ki0, Kd0: it is the PID."""
@@ -75,7 +82,11 @@ LOOP_RECORD = ("omega1", "omega2", "e_a", "Kp", "Ki", "Kd", "dKp", "dKi", "dKd",
 @dataclass(frozen=True)
 class TuningCase:
     """One experiment of the cost: a setpoint step from rest, optional load steps and noise
-    on the measured speed of joint II (one sample per step)."""
+    on the measured speed of joint II (one sample per step).
+
+    ``limits`` are upper limits on metrics of :data:`LIMITABLE` (metric, limit in percent or
+    seconds): each unit a response exceeds one by costs :data:`LIMIT_PENALTY`.
+    """
 
     omega_ref: float
     stop_time: float
@@ -85,6 +96,7 @@ class TuningCase:
     measurement_noise: np.ndarray | None = None
     noise_start: float | None = None
     controller_params: Mapping[str, float] = field(default_factory=dict)
+    limits: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -179,6 +191,11 @@ def response_cost(case: TuningCase, t: np.ndarray, y: np.ndarray,
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
     if case.noise_start is not None:
         cost += noise.cost(m["rms_deviation_pct"])
+    for metric, limit in case.limits:
+        value = m.get(metric)
+        if value is None:  # a time that never comes: UNSETTLED, as the cost charges it
+            value = UNSETTLED if metric.endswith("_s") else 0.0
+        cost += LIMIT_PENALTY * max(0.0, value - limit)
     return cost
 
 
@@ -219,22 +236,30 @@ def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
     rows = round(case.stop_time / case.h) + 1
     whole = len(t) >= rows  # every row of the run known
     floor = np.sum(t[step, None] * error[step], axis=0) * case.h / scale
+    so_far: dict[str, np.ndarray] = {}  # a lower bound of each metric the cost charges
     if step.any():
-        floor += 0.5 * np.maximum(0.0, np.max(math.copysign(1.0, r) * (y[step] - r), axis=0)
-                                  ) / scale * 100.0
-        floor += _entry_floor(t[step], error[step], band, t[0], whole or not step[-1])
+        so_far["overshoot_pct"] = np.maximum(
+            0.0, np.max(math.copysign(1.0, r) * (y[step] - r), axis=0)) / scale * 100.0
+        so_far["settling_time_s"] = _entry_floor(t[step], error[step], band, t[0],
+                                                 whole or not step[-1])
+        floor += 0.5 * so_far["overshoot_pct"] + so_far["settling_time_s"]
     if load_step is not None:
         after = t >= first_event - 1e-9
         if after.any():
-            floor += 0.05 * np.max(error[after], axis=0) / scale * 100.0
-            floor += np.maximum(0.0, _entry_floor(t[after], error[after], band, first_event,
-                                                  whole))
+            so_far["max_deviation_pct"] = np.max(error[after], axis=0) / scale * 100.0
+            so_far["recovery_time_s"] = np.maximum(
+                0.0, _entry_floor(t[after], error[after], band, first_event, whole))
+            floor += 0.05 * so_far["max_deviation_pct"] + so_far["recovery_time_s"]
     if case.noise_start is not None:
         total = round(case.stop_time / case.h) + 1 - first_step_at(case.noise_start, 0.0, case.h)
         after = t >= case.noise_start - 1e-9
         rms = np.sqrt(np.sum(error[after] ** 2, axis=0) / max(total, 1)) / scale * 100.0
         excess = 0.0 if noise.limit is None else np.maximum(0.0, rms - noise.limit)
         floor += noise.weight * rms + LIMIT_PENALTY * excess
+        so_far["rms_deviation_pct"] = rms
+    for metric, limit in case.limits:
+        if metric in so_far:
+            floor += LIMIT_PENALTY * np.maximum(0.0, so_far[metric] - limit)
     floor *= 1.0 - 1e-9
     return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
 

@@ -11,6 +11,7 @@ percentile of the cost.  The result is written as a parameter file (``[FuzzyPID]
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -28,6 +29,7 @@ from flexjoint.scenarios.schema import Run, Scenario, load_scenario
 from flexjoint.studies.sweep import Variation, sample_table
 from flexjoint.studies.tuning import (
     BOUNDS,
+    LIMITABLE,
     NOISE_WEIGHT,
     NoiseTerms,
     TuningCase,
@@ -37,8 +39,8 @@ from flexjoint.studies.tuning import (
     tune,
 )
 
-__all__ = ["DEFAULT_VARIATIONS", "TunedController", "robust_plants", "start_points",
-           "tune_controller", "tuning_cases", "write_tuned"]
+__all__ = ["DEFAULT_VARIATIONS", "TunedController", "requirement_limits", "robust_plants",
+           "start_points", "tune_controller", "tuning_cases", "write_tuned"]
 
 _SUPPORTED_EVENTS = ("plant.tau_d2",)
 DEFAULT_VARIATIONS = (Variation("plant.K", 0.7, 1.3), Variation("plant.J2", 0.7, 1.3))
@@ -71,6 +73,7 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
                     rms_limit: float | None = None, start_from: str | Path | None = None,
                     robust: bool = False, variations: Sequence[Variation] | None = None,
                     plants: int = 8, percentile: float = 100.0, workers: int | None = None,
+                    hold_requirements: bool = False,
                     on_generation: Callable[[int, float], object] | None = None
                     ) -> TunedController:
     """Tune ``controller`` on the runs of the scenario files that use it.
@@ -100,6 +103,11 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
         Processes evaluating candidates (default: the number of cores; 1: this process
         alone).  Worker processes import the main script anew, so a script that calls this
         with more than one worker must do it under ``if __name__ == "__main__":``.
+    hold_requirements : bool
+        Hold each case to its scenario's requirements on metrics (``[[requirements]]`` with
+        a ``metric`` of :data:`~flexjoint.studies.tuning.LIMITABLE` and a ``max``), on
+        every sampled plant: each percent or second above a ``max`` costs 100.  Signal
+        requirements are not held (``flexjoint test`` judges them).
     on_generation : callable, optional
         Called after each generation with (generation, best cost).
 
@@ -113,7 +121,8 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
         A bad setting or scenario, or no run using ``controller``.
     """
     _check_settings(population, generations, seed, noise_weight, rms_limit)
-    cases = [case for path in scenarios for case in tuning_cases(load_scenario(path), controller)]
+    cases = [case for path in scenarios
+             for case in tuning_cases(load_scenario(path), controller, hold_requirements)]
     if not cases:
         raise UserError(f"no run of {', '.join(map(str, scenarios))} uses the controller "
                         f"{controller} (fmus.controller = \"{controller}\")")
@@ -189,12 +198,55 @@ def robust_plants(variations: Sequence[Variation], cases: Sequence[TuningCase], 
     return plants
 
 
-def tuning_cases(scenario: Scenario, controller: str) -> list[TuningCase]:
-    """The tuning cases of a scenario's runs that use ``controller``."""
+def tuning_cases(scenario: Scenario, controller: str, hold_requirements: bool = False
+                 ) -> list[TuningCase]:
+    """The tuning cases of a scenario's runs that use ``controller``; with
+    ``hold_requirements``, each held to the run's requirements on metrics
+    (:func:`requirement_limits`)."""
     if scenario.setpoint is None:
         raise UserError(f"{scenario.source}: setpoint: tuning needs a [setpoint]")
-    return [_case(scenario, run) for run in scenario.runs
-            if run.fmus.get("controller") == controller]
+    cases = [_case(scenario, run) for run in scenario.runs
+             if run.fmus.get("controller") == controller]
+    if not hold_requirements:
+        return cases
+    runs = [run for run in scenario.runs if run.fmus.get("controller") == controller]
+    return [dataclasses.replace(case, limits=requirement_limits(scenario, run))
+            for case, run in zip(cases, runs)]
+
+
+def requirement_limits(scenario: Scenario, run: Run) -> tuple[tuple[str, float], ...]:
+    """The upper limits a run's metric requirements set, in percent or seconds.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose ``[[requirements]]`` judge the run.
+    run : Run
+        One of its runs (the scenario's checks make sure it measures each metric).
+
+    Returns
+    -------
+    tuple of (metric, limit)
+        One per requirement on a metric of the run; signal requirements are left out.
+
+    Raises
+    ------
+    UserError
+        A metric requirement the tuner cannot hold: a metric outside
+        :data:`~flexjoint.studies.tuning.LIMITABLE`, or a lower bound.
+    """
+    limits = []
+    for requirement in scenario.requirements:
+        if requirement.metric is None or run.name not in requirement.runs:
+            continue
+        where = f"{scenario.source}: {requirement.key} ({requirement.name})"
+        metric = requirement.metric
+        if metric not in LIMITABLE or requirement.low is not None:
+            raise UserError(f"{where}: the tuner holds a metric to a max, of "
+                            f"{', '.join(LIMITABLE)}; leave --hold-requirements out or "
+                            "change the requirement")
+        limits.append((metric, requirement.high * requirement.factor))
+    return tuple(limits)
 
 
 def _case(scenario: Scenario, run: Run) -> TuningCase:
