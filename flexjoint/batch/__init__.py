@@ -8,6 +8,7 @@ through the master).  Sweeps (``flexjoint sweep --engine batch``) and the tuner 
 =============================  ==========================================================
 ``flexjoint.batch.control``    the PID and fuzzy PID laws of the controller core, per lane
 ``flexjoint.batch.plant``      the plant core's exact step for all lanes, events per lane
-``flexjoint.batch.loop``       the closed loop of both, with input schedules and records
+``flexjoint.batch.sensing``    the encoder core per lane: the speed estimates of the rig
+``flexjoint.batch.loop``       the closed loop of them, with input schedules and records
 =============================  ==========================================================
 """

@@ -9,6 +9,15 @@ the controller laws of :mod:`flexjoint.batch.control`, then the plants of
 :mod:`flexjoint.batch.plant`.  A lane without a controller holds a given voltage (the
 uncontrolled joint).
 
+With encoders (the rig of ``scenarios/fig10_rig.toml``) the controller sees, in place of a
+joint's true speed, the estimate of an encoder stepped before it
+(:class:`~flexjoint.batch.sensing.EncoderLanes`, each lane its own encoder): the encoder
+samples the joint's angle at ``t`` and the controller at ``t`` sees the estimate from the
+counts up to ``t``, as the master's gauss-seidel run of the encoder FMUs, the controller
+FMU and the plant FMU gives it.  Noise on a speed the controller sees is added to the
+estimate, noise on an encoder's angle to the angle it samples (the master adds an input's
+noise to the output that feeds it).
+
 What a run records is laid out as the master records a co-simulation (``docs/scenarios.md``):
 row 0 at the start, row ``k`` after step ``k``; a plant output is its value at the row's time,
 ``e_a`` the command held over the step that ended there (row 0: its start value, 0).
@@ -23,15 +32,21 @@ import numpy as np
 
 from flexjoint.batch.control import FuzzyPidLanes, PidLanes
 from flexjoint.batch.plant import PlantLanes
+from flexjoint.batch.sensing import SENSED, EncoderLanes
 from flexjoint.fmu.plant.core import STATE_NAMES
 
-__all__ = ["CONTROLLERS", "RECORDABLE", "BatchLoop", "BatchRun"]
+__all__ = ["CONTROLLERS", "MEASURED", "RECORDABLE", "BatchLoop", "BatchRun"]
 
 CONTROLLERS = ("FuzzyPID", "PID")
 """The controller cores a lane may have (or none: the voltage is given)."""
 
-RECORDABLE = (*STATE_NAMES, "e_a")
-"""The signals a run can record: the plant's state and the command."""
+MEASURED = {f"{speed}_measured": speed for speed in SENSED}
+"""The recordable encoder estimates, by the speed they measure (the encoder FMU's output
+``omega``: 0 in row 0, in row ``k + 1`` the estimate from the counts up to ``t_k``)."""
+
+RECORDABLE = (*STATE_NAMES, "e_a", *MEASURED)
+"""The signals a run can record: the plant's state, the command and, of a loop with
+encoders, their estimates."""
 
 _STATE_INDEX = {name: k for k, name in enumerate(STATE_NAMES)}
 
@@ -48,9 +63,11 @@ class BatchRun:
         Name -> ndarray (steps + 1, N): column ``l`` is lane ``l``'s signal.  From the row
         of a step a lane's plant discarded on, the lane's values are NaN.
     discarded : dict
-        Lane -> (the step it failed at, ``"plant"`` or ``"controller"``, why), for lanes whose
-        plant discarded a step (its result not finite, say) or whose controller's command or
-        state was not finite: the steps the FMUs would discard, for the reasons they log.
+        Lane -> (the step it failed at, ``"plant"``, ``"controller"`` or the encoder's name,
+        why), for lanes whose plant discarded a step (its result not finite, say), whose
+        controller's command or state was not finite, or whose encoder could not take its
+        sample (a count beyond 2**53, an estimate that is not finite): the steps the FMUs
+        would discard or refuse, for the reasons they log.
     """
 
     time: np.ndarray
@@ -73,10 +90,19 @@ class BatchLoop:
         matrices they have computed).
     h : float
         The communication step (s).
+    encoders : mapping, optional
+        The speeds the controller sees through an encoder (keys of
+        :data:`~flexjoint.batch.sensing.SENSED`, ``omega1`` and/or ``omega2``), each with its
+        encoder: an :class:`~flexjoint.batch.sensing.EncoderLanes` of ``N`` lanes, or each
+        lane's encoder parameters (named as in the FMU; the lanes are named ``enc1`` for
+        ``omega1`` and ``enc2`` for ``omega2``, as on the rig).  The encoders sample in the
+        mapping's order, before the controller; a speed without one is the plant's.
     """
 
     def __init__(self, controller: str | None, controller_params: Sequence[Mapping[str, float]],
-                 plants: Sequence[Mapping[str, float]] | PlantLanes, h: float) -> None:
+                 plants: Sequence[Mapping[str, float]] | PlantLanes, h: float,
+                 encoders: Mapping[str, EncoderLanes | Sequence[Mapping[str, float]]]
+                 | None = None) -> None:
         if controller is not None and controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {controller!r} (known: {CONTROLLERS})")
         if not isinstance(plants, PlantLanes):
@@ -94,10 +120,12 @@ class BatchLoop:
         self.plants = plants
         law = {"FuzzyPID": FuzzyPidLanes, "PID": PidLanes}.get(controller)
         self.law = law(controller_params, h) if law is not None else None
+        self.encoders = _encoders(encoders or {}, controller, plants, h)
 
     def run(self, steps: int, *, omega_ref: float | np.ndarray = 0.0,
             tau_d2: float | np.ndarray = 0.0, e_a: float | np.ndarray | None = None,
             noise_omega2: np.ndarray | None = None, noise_omega1: np.ndarray | None = None,
+            noise_theta2: np.ndarray | None = None, noise_theta1: np.ndarray | None = None,
             record: Sequence[str] = ("omega2",), e_a_start: float = 0.0,
             stop: Callable[[int, dict[str, np.ndarray]], np.ndarray] | None = None,
             every: int = 50) -> BatchRun:
@@ -114,7 +142,10 @@ class BatchLoop:
             Without a controller: the voltage held over each step (default 0), broadcast
             likewise; with one: added to its command (noise on the plant's input).
         noise_omega2, noise_omega1 : ndarray, optional
-            Added to the speeds of joints II and I the controller sees, broadcast likewise.
+            Added to the speeds of joints II and I the controller sees (with an encoder, to
+            its estimate), broadcast likewise.
+        noise_theta2, noise_theta1 : ndarray, optional
+            With an encoder on that joint: added to the angle it samples, broadcast likewise.
         record : sequence of str
             Signals of :data:`RECORDABLE` to record.
         e_a_start : float
@@ -134,10 +165,23 @@ class BatchLoop:
         unknown = [name for name in record if name not in RECORDABLE]
         if unknown:
             raise ValueError(f"cannot record {unknown} (recordable: {RECORDABLE})")
+        unsensed = [name for name in record
+                    if name in MEASURED and MEASURED[name] not in self.encoders]
+        angles = {"omega1": noise_theta1, "omega2": noise_theta2}
+        unsensed += [f"noise_theta{speed[-1]}" for speed, noise in angles.items()
+                     if noise is not None and speed not in self.encoders]
+        if unsensed:
+            raise ValueError(f"{unsensed}: no encoder measures that speed")
         n, plants, law = self.n, self.plants, self.law
         plants.reset()
         if law is not None:
             law.reset()
+        sensing = []  # (speed, its encoder, the column of its angle, the angle's noise)
+        for speed, encoder in self.encoders.items():
+            encoder.reset()
+            noise = angles[speed]
+            sensing.append((speed, encoder, SENSED[speed],
+                            None if noise is None else _schedule(noise, steps, n)))
         ref = _schedule(omega_ref, steps, n)
         tau = _schedule(tau_d2, steps, n)
         voltage = None if e_a is None and law is not None else _schedule(
@@ -145,13 +189,18 @@ class BatchLoop:
         noise2 = None if noise_omega2 is None else _schedule(noise_omega2, steps, n)
         noise1 = None if noise_omega1 is None else _schedule(noise_omega1, steps, n)
         signals = {name: np.empty((steps + 1, n)) for name in record}
-        states = [(signals[name], _STATE_INDEX[name]) for name in record if name != "e_a"]
+        states = [(signals[name], _STATE_INDEX[name]) for name in record
+                  if name in _STATE_INDEX]
         command = signals.get("e_a")
+        measured = [(signals[name], self.encoders[MEASURED[name]]) for name in record
+                    if name in MEASURED]
         z = plants.z
         for out, index in states:
             out[0] = z[:, index]
         if command is not None:
             command[0] = e_a_start
+        for out, _ in measured:
+            out[0] = 0.0  # the encoder FMU's output before its first step
         live = np.ones(n, dtype=bool)
         all_live = True
         failed: dict[int, tuple[int, str, str]] = {}
@@ -164,8 +213,22 @@ class BatchLoop:
             if law is None:
                 u = voltage[k]
             else:
-                omega2 = z[:, 3] if noise2 is None else z[:, 3] + noise2[k]
-                omega1 = z[:, 1] if noise1 is None else z[:, 1] + noise1[k]
+                omega1, omega2 = z[:, 1], z[:, 3]
+                for speed, encoder, column, noise in sensing:  # the encoders sample first
+                    theta = z[:, column] if noise is None else z[:, column] + noise[k]
+                    estimate, refused = encoder.sample(theta)
+                    for lane, reason in refused.items():
+                        if live[lane]:
+                            failed[lane] = (k, encoder.name, reason)
+                            live[lane] = all_live = False
+                    if speed == "omega1":
+                        omega1 = estimate
+                    else:
+                        omega2 = estimate
+                if noise2 is not None:
+                    omega2 = omega2 + noise2[k]
+                if noise1 is not None:
+                    omega1 = omega1 + noise1[k]
                 u = law.step(ref[k], omega2, omega1)
                 unfinite = law.unfinite(u)
                 if unfinite.any():
@@ -183,6 +246,8 @@ class BatchLoop:
                 out[k + 1] = z[:, index]
             if command is not None:
                 command[k + 1] = u
+            for out, encoder in measured:
+                out[k + 1] = encoder.estimate
             if stop is not None and (k + 1) % every == 0 and k + 1 < steps:
                 halt = stop(k + 2, signals)
                 if halt is not None:
@@ -198,6 +263,27 @@ class BatchLoop:
             signals = {name: out[:, :self.lanes] for name, out in signals.items()}
             failed = {lane: why for lane, why in failed.items() if lane < self.lanes}
         return BatchRun(np.arange(steps + 1) * self.h, signals, failed)
+
+
+def _encoders(given: Mapping[str, EncoderLanes | Sequence[Mapping[str, float]]],
+              controller: str | None, plants: PlantLanes, h: float) -> dict[str, EncoderLanes]:
+    """The loop's encoders by the speed they measure, each with one lane per plant lane."""
+    unknown = [speed for speed in given if speed not in SENSED]
+    if unknown:
+        raise ValueError(f"an encoder measures {', '.join(SENSED)}, not {unknown}")
+    if given and controller is None:
+        raise ValueError("encoders feed the controller: a loop without one has none")
+    encoders = {}
+    for speed, encoder in given.items():
+        if not isinstance(encoder, EncoderLanes):
+            encoder = EncoderLanes(list(encoder), h, name=f"enc{speed[-1]}")
+        if plants.n > plants.lanes and encoder.n == plants.lanes:  # a single lane, run twice
+            encoder = EncoderLanes(encoder.params * plants.n, encoder.h, encoder.name)
+        if encoder.n != plants.n or encoder.h != h:
+            raise ValueError(f"{encoder.name}: {encoder.n} lanes sampled every {encoder.h} s "
+                             f"for {plants.n} lanes stepped every {h} s")
+        encoders[speed] = encoder
+    return encoders
 
 
 def _controller_refusal(u: float, law: PidLanes, lane: int, ref: np.ndarray,

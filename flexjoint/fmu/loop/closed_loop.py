@@ -77,16 +77,19 @@ class ClosedLoop:
         self.state = PidState()
 
     def step(self, omega_ref: float, tau_d2: float, h: float,
-             measured_omega2: float | None = None) -> LoopStep | None:
+             measured_omega2: float | None = None, measured_omega1: float | None = None
+             ) -> LoopStep | None:
         """One communication step: the controller samples, then the plant moves by ``h``.
 
-        ``measured_omega2`` replaces the plant's speed seen by the controller (noise).
-        Returns None, with both states left as they were, when the plant discards the step
-        (its result is not finite: ``self.plant.discarded`` says why).
+        ``measured_omega2`` and ``measured_omega1`` replace the plant's speeds seen by the
+        controller (noise, an encoder's estimate).  Returns None, with both states left as
+        they were, when the plant discards the step (its result is not finite:
+        ``self.plant.discarded`` says why).
         """
         _, omega1, _, omega2, _ = self.plant.state_list()
         seen = omega2 if measured_omega2 is None else measured_omega2
-        e_a, _, _, gains, state = self._law.step(self.state, omega_ref, seen, omega1, h)
+        seen1 = omega1 if measured_omega1 is None else measured_omega1
+        e_a, _, _, gains, state = self._law.step(self.state, omega_ref, seen, seen1, h)
         if not self.plant.step(e_a, tau_d2, h):
             return None
         self.state = state
