@@ -365,6 +365,18 @@ def _sweep_fmu_by_path(tmp: Path, fmus: Path) -> list[str]:
             "--fmu-dir", str(fmus), "--vary", "plant.K=0.7:1.3", "--engine", "batch"]
 
 
+def _sweep_recording_encoder(tmp: Path, fmus: Path) -> list[str]:
+    """The rig with a third encoder on joint II whose estimate feeds no controller input."""
+    path = tmp / "recording_encoder.toml"
+    text = (ROOT / "scenarios" / "fig10_rig.toml").read_text()
+    path.write_text(text.replace('enc2 = "EncoderSpeed"', 'enc2 = "EncoderSpeed"\nenc3 = '
+                                 '"EncoderSpeed"').replace('enc2.theta = "plant.theta2"',
+                                                           'enc2.theta = "plant.theta2"\n'
+                                                           'enc3.theta = "plant.theta2"'))
+    return ["sweep", str(path), "--samples", "2", "--in-process", "-o", str(tmp / "out"),
+            "--fmu-dir", str(fmus), "--vary", "plant.K=0.7:1.3", "--engine", "batch"]
+
+
 def _sweep_into_a_users_folder(tmp: Path, fmus: Path) -> list[str]:
     (tmp / "notes.md").write_text("the user's")
     return [*_sweep("--vary", "plant.K=0.9:1.1")(tmp, fmus), "-o", str(tmp)]
@@ -466,9 +478,11 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
         ("by_path.toml: runs.fuzzy_pid: fmus.plant = '", ("FlexibleJointPlant.fmu': an FMU given "
          "by path (the batch engine runs the model cores, not FMU files)"))),
     "cli-sweep-batch-instance-not-modelled": (
-        _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", scenario="fig10_rig.toml"), 2,
-        (("fig10_rig.toml: runs.fuzzy_pid: fmus.enc1 = 'EncoderSpeed': an instance the batch "
-         "engine does not model"),)),
+        _sweep_recording_encoder, 2,
+        (("recording_encoder.toml: runs.fuzzy_pid: fmus.enc3 = 'EncoderSpeed': an instance the "
+          "batch engine does not model (it models plant = FlexibleJointPlant, controller = "
+          "FuzzyPID or PID and, stepped before the controller, EncoderSpeed instances that "
+          "measure its omega1 or omega2)"),)),
     "cli-sweep-batch-jacobi": (
         _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", "--ordering", "jacobi"), 2,
         (("fig8_step.toml: ordering: the jacobi ordering (the batch engine steps the loop in "

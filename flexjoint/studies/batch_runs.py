@@ -5,14 +5,19 @@ exactly the scenarios whose runs are the closed loop of the shipped scenarios (o
 alone): a ``plant`` instance of the model ``FlexibleJointPlant`` and, stepped before it, a
 ``controller`` instance of ``FuzzyPID`` or ``PID``, wired as the loop (``plant.e_a =
 controller.e_a``, ``controller.omega2 = plant.omega2``, ``controller.omega1 =
-plant.omega1``), in gauss-seidel order.  :func:`unsupported` names everything else a
-scenario holds (an FMU given by path, another instance or wiring, the jacobi ordering, ...):
-a sweep refuses it instead of running something else.
+plant.omega1``), in gauss-seidel order; or the rig of ``scenarios/fig10_rig.toml``, where
+instances of ``EncoderSpeed``, stepped before the controller, measure one joint's speed each
+in place of the plant (``enc2.theta = plant.theta2``, ``controller.omega2 = enc2.omega``;
+``enc1`` likewise for joint I; :func:`encoders_of`).  :func:`unsupported` names everything
+else a scenario holds (an FMU given by path, another instance or wiring, the jacobi ordering,
+...): a sweep refuses it instead of running something else.
 
 Each lane gets what the master would give its FMUs: the FMUs' start values (so FMUs built
-with baked parameters are honoured), the run's parameters and the sample's values; the held
-inputs and the events' schedules of :func:`flexjoint.cosim.events.input_schedule` (the
-master's very noise samples); the voltage of ``steady_state_input`` from the plant core.
+with baked parameters are honoured), the run's parameters and the sample's values (of the
+plant, the controller and the encoders alike); the held inputs and the events' schedules of
+:func:`flexjoint.cosim.events.input_schedule` (the master's very noise samples, on the
+controller's speeds and on the encoders' angles too); the voltage of ``steady_state_input``
+from the plant core.
 The recorded rows are laid out as the master's and measured by the runner's
 :func:`~flexjoint.scenarios.runner.run_metrics`.
 """
@@ -31,6 +36,7 @@ import numpy as np
 
 from flexjoint.batch.loop import BatchLoop
 from flexjoint.batch.plant import PlantLanes
+from flexjoint.batch.sensing import SENSED, EncoderLanes
 from flexjoint.cosim.events import input_schedule
 from flexjoint.cosim.names import split_name, values_of
 from flexjoint.fmu.plant.core import STATE_NAMES, steady_state_voltage
@@ -40,17 +46,20 @@ from flexjoint.scenarios.schema import Run, Scenario
 if TYPE_CHECKING:
     from flexjoint.studies.sweep import SampleResult, SweepPlan
 
-__all__ = ["DEFAULT_CHUNK", "LOOP_CONNECTIONS", "LaneResult", "evaluate_samples",
-           "exact_start_values", "run_lanes", "unsupported"]
+__all__ = ["DEFAULT_CHUNK", "ENCODER_MODEL", "LOOP_CONNECTIONS", "LaneResult",
+           "encoders_of", "evaluate_samples", "exact_start_values", "loop_connections",
+           "run_lanes", "unsupported"]
 
 DEFAULT_CHUNK = 500
 """The most samples of a sweep one batch runs (its records of a 10 s run take some 40 MB)."""
 
 PLANT, CONTROLLER = "plant", "controller"
+ENCODER_MODEL = "EncoderSpeed"
+"""The model of an instance that measures a joint's speed for the controller (the rig)."""
 _MODELS = {PLANT: ("FlexibleJointPlant",), CONTROLLER: ("FuzzyPID", "PID")}
 LOOP_CONNECTIONS = {"plant.e_a": "controller.e_a", "controller.omega2": "plant.omega2",
                     "controller.omega1": "plant.omega1"}
-"""The wiring of a closed-loop run the batch engine runs."""
+"""The wiring of a closed-loop run the batch engine runs (without encoders)."""
 
 _INPUTS = ("plant.e_a", "plant.tau_d2", "controller.omega_ref", "controller.omega2",
            "controller.omega1")
@@ -108,6 +117,46 @@ def _with_exact_starts(info: FmuInfo) -> FmuInfo:
     return dataclasses.replace(info, variables=variables)
 
 
+def encoders_of(run: Run) -> dict[str, str]:
+    """The encoders of a run: the speed each measures for the controller -> its instance.
+
+    An encoder is an instance of :data:`ENCODER_MODEL` whose ``omega`` feeds the
+    controller's ``omega1`` or ``omega2``, in the run's stepping order.  Whether the rest of
+    the wiring is the rig's is :func:`loop_connections`' and :func:`unsupported`'s to say.
+
+    Parameters
+    ----------
+    run : Run
+        A run of a checked scenario.
+
+    Returns
+    -------
+    dict
+        ``"omega1"`` and/or ``"omega2"`` -> instance (empty: the controller sees the plant).
+    """
+    fed = {source.partition(".")[0]: split_name(target)[1]
+           for target, source in run.connections.items()
+           if target in (f"{CONTROLLER}.{speed}" for speed in SENSED)
+           and source.partition(".")[2] == "omega"}
+    return {fed[name]: name for name, fmu in run.fmus.items()
+            if fmu == ENCODER_MODEL and name in fed}
+
+
+def loop_connections(encoders: Mapping[str, str]) -> dict[str, str]:
+    """The wiring of the loop with these encoders (:func:`encoders_of`), each sampling the
+    angle of the joint whose speed it measures (``enc2.theta = plant.theta2``)."""
+    wiring = dict(LOOP_CONNECTIONS)
+    for speed, instance in encoders.items():
+        wiring[f"{CONTROLLER}.{speed}"] = f"{instance}.omega"
+        wiring[f"{instance}.theta"] = f"{PLANT}.theta{speed[-1]}"
+    return wiring
+
+
+def _inputs(run: Run) -> tuple[str, ...]:
+    """The inputs the batch engine schedules in a run: the loop's and its encoders' angles."""
+    return (*_INPUTS, *(f"{instance}.theta" for instance in encoders_of(run).values()))
+
+
 def unsupported(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
                 ordering: str | None = None) -> list[str]:
     """What of a scenario the batch engine cannot run, one line each naming the feature.
@@ -142,26 +191,30 @@ def unsupported(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
 def _run_problems(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo]) -> list[str]:
     where = f"{scenario.source}: runs.{run.name}"
     problems = []
+    controlled = CONTROLLER in run.fmus
+    encoders = encoders_of(run) if controlled else {}
     for instance, fmu in run.fmus.items():
         if fmu.endswith(".fmu"):
             problems.append(f"{where}: fmus.{instance} = {fmu!r}: an FMU given by path (the "
                             "batch engine runs the model cores, not FMU files)")
-        elif fmu not in _MODELS.get(instance, ()):
+        elif fmu not in _MODELS.get(instance, ()) and instance not in encoders.values():
             problems.append(f"{where}: fmus.{instance} = {fmu!r}: an instance the batch "
-                            "engine does not model (it models plant = FlexibleJointPlant and "
-                            "controller = FuzzyPID or PID)")
+                            "engine does not model (it models plant = FlexibleJointPlant, "
+                            "controller = FuzzyPID or PID and, stepped before the controller, "
+                            f"{ENCODER_MODEL} instances that measure its omega1 or omega2)")
     if PLANT not in run.fmus:
         problems.append(f"{where}: fmus: no plant instance (the batch engine runs the plant)")
-    controlled = CONTROLLER in run.fmus
-    if controlled and list(run.fmus) != [CONTROLLER, PLANT]:
+    order = [*(name for name in run.fmus if name in encoders.values()), CONTROLLER, PLANT]
+    if controlled and list(run.fmus) != order:
         problems.append(f"{where}: fmus: the stepping order {', '.join(run.fmus)} (the batch "
-                        "engine steps the controller, then the plant)")
-    wiring = LOOP_CONNECTIONS if controlled else {}
+                        "engine steps the encoders, the controller, then the plant)")
+    wiring = loop_connections(encoders) if controlled else {}
     if dict(run.connections) != wiring:
         shown = ", ".join(f"{k} = {v}" for k, v in run.connections.items()) or "none"
         problems.append(f"{where}: connections: {shown} (the batch engine runs "
                         + ("the loop plant.e_a = controller.e_a, controller.omega2 = "
-                           "plant.omega2, controller.omega1 = plant.omega1)" if controlled
+                           "plant.omega2 or ENC.omega with ENC.theta = plant.theta2 (an "
+                           f"{ENCODER_MODEL}), controller.omega1 likewise)" if controlled
                            else "the plant alone without connections)"))
     for name in run.parameters:
         instance, variable = split_name(name)
@@ -169,10 +222,11 @@ def _run_problems(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo]) ->
         if info is None or info.variables.get(variable, ("",))[0] != "parameter":
             problems.append(f"{where}: parameters.{name}: not a parameter of the cores (the "
                             "batch engine sets parameters only)")
+    inputs = _inputs(run)
     for event in (*run.steps, *run.noises):
-        if event.variable not in _INPUTS or split_name(event.variable)[0] not in run.fmus:
+        if event.variable not in inputs or split_name(event.variable)[0] not in run.fmus:
             problems.append(f"{where}: events: an event on {event.variable} (the batch engine "
-                            f"schedules {', '.join(_INPUTS)})")
+                            f"schedules {', '.join(inputs)})")
     if run.steady_state_input not in (None, "plant.e_a") or (
             run.steady_state_input and controlled):
         problems.append(f"{where}: steady_state_input: {run.steady_state_input} (the batch "
@@ -246,51 +300,64 @@ def run_lanes(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
     list of LaneResult
         In the order of ``samples``.
     """
-    from flexjoint.scenarios.runner import run_metrics
+    from flexjoint.scenarios.runner import experiment_for, run_metrics
 
     h, start = scenario.step_size, scenario.start_time
     steps = round((scenario.stop_time - start) / h)
     controlled = CONTROLLER in run.fmus
+    encoders = encoders_of(run) if controlled else {}
     lane_plants, controllers = [], []
+    lane_encoders: dict[str, list[dict[str, float]]] = {speed: [] for speed in encoders}
     for sample in samples:
         given = {**run.parameters, **sample}
         lane_plants.append({**infos[PLANT].start_values(), **values_of(PLANT, given)})
         controllers.append({**infos[CONTROLLER].start_values(),
                             **values_of(CONTROLLER, given)} if controlled else {})
+        for speed, instance in encoders.items():
+            lane_encoders[speed].append({**infos[instance].start_values(),
+                                         **values_of(instance, given)})
+    sensing = {speed: EncoderLanes(lane_encoders[speed], h, name=instance)
+               for speed, instance in encoders.items()}
     model = infos[CONTROLLER].model_name if controlled else None
     key = (h, *(tuple(sorted(p.items())) for p in lane_plants))
     if plants is not None and key in plants:
-        loop = BatchLoop(model, controllers, plants[key], h)
+        loop = BatchLoop(model, controllers, plants[key], h, sensing)
     else:
-        loop = BatchLoop(model, controllers, lane_plants, h)
+        loop = BatchLoop(model, controllers, lane_plants, h, sensing)
         if plants is not None:
             plants[key] = loop.plants
+    kept = experiment_for(scenario, run, infos).record  # what the master records (None: all)
+    columns = [name for name in _RECORDED if kept is None or name in kept]
     schedules = {}
-    for name in _INPUTS:
+    for name in _inputs(run):
         if split_name(name)[0] in run.fmus:
             schedules[name] = _schedules(name, run, runs_of_samples, infos, lane_plants,
                                          scenario, steps)
+    angles = {f"noise_theta{speed[-1]}": schedules[f"{instance}.theta"]
+              for speed, instance in encoders.items()}
     batch = loop.run(steps, omega_ref=schedules.get("controller.omega_ref", 0.0),
                      tau_d2=schedules["plant.tau_d2"], e_a=schedules["plant.e_a"],
                      noise_omega2=schedules.get("controller.omega2"),
-                     noise_omega1=schedules.get("controller.omega1"),
-                     record=[split_name(name)[1] for name in _RECORDED],
+                     noise_omega1=schedules.get("controller.omega1"), **angles,
+                     record=[split_name(name)[1] for name in columns],
                      e_a_start=_start_of_e_a(run, infos, schedules["plant.e_a"]))
     time = start + h * np.arange(steps + 1)
-    dtype = [("time", np.float64)] + [(name, np.float64) for name in _RECORDED]
+    dtype = [("time", np.float64)] + [(name, np.float64) for name in columns]
     results = []
     for lane, lane_run in enumerate(runs_of_samples):
         if lane in batch.discarded:
             k, instance, reason = batch.discarded[lane]
             model = infos[instance].model_name
+            what = (f"refused: {reason}" if model == ENCODER_MODEL  # before it steps
+                    else f"discarded: {reason}; the state is unchanged")
+            text = (f"instance '{instance}' refused fmi2DoStep at t = {start + k * h:g} s: "
+                    f"[Error] {model} '{instance}': doStep {what}")
             results.append(LaneResult(None, {}, (  # the master's and the FMU shell's words
-                f"{scenario.source}: runs.{run.name}: instance '{instance}' refused "
-                f"fmi2DoStep at t = {start + k * h:g} s: {model} '{instance}': doStep "
-                f"discarded: {reason}; the state is unchanged")))
+                f"{scenario.source}: runs.{run.name}: {' '.join(text.split())}")))
             continue
         rows = np.empty(steps + 1, dtype=dtype)
         rows["time"] = time
-        for name in _RECORDED:
+        for name in columns:
             rows[name] = batch.signals[split_name(name)[1]][:, lane]
         results.append(LaneResult(rows, run_metrics(scenario, lane_run, rows, plant)))
     return results
