@@ -276,3 +276,131 @@ def test_hold_requirements_reads_the_metric_maxima_and_refuses_what_it_cannot_ho
     low.write_text(text + '\n[[requirements]]\nmetric = "settling_time_s"\nmin = 0.1\n')
     with pytest.raises(UserError, match=r"low.toml: requirements\[1\].*holds a metric to a max"):
         tuning_cases(load_scenario(low), "PID", hold_requirements=True)
+
+
+# --- the rig (scenarios/fig10_rig*.toml): the controller sees the encoders' estimates -----
+
+RIG = Path("scenarios/fig10_rig.toml")
+RIG_DISTURBANCE = Path("scenarios/fig10_rig_disturbance.toml")
+
+
+def _rig_case(path: Path, controller: str, stop: float):
+    import dataclasses
+
+    from flexjoint.scenarios.schema import load_scenario
+    from flexjoint.studies.tuning_cases import tuning_cases
+
+    [case] = tuning_cases(load_scenario(path), controller)
+    return dataclasses.replace(case, stop_time=stop)
+
+
+def test_a_rig_run_is_a_tuning_case_with_its_encoders():
+    """The rig's runs give the encoders of the scenario (encoder I on joint I's speed, II on
+    joint II's); the loop's runs none."""
+    from flexjoint.scenarios.schema import load_scenario
+    from flexjoint.studies.tuning_cases import tuning_cases
+
+    case = _rig_case(RIG, "PID", 10.0)
+    assert case.sensing == {
+        "omega1": {"counts_per_rev": 4000.0, "gear_ratio": 19.0, "smoothing": 4.0,
+                   "offset": 0.6369616873214543},
+        "omega2": {"counts_per_rev": 4000.0, "gear_ratio": 1.0, "smoothing": 4.0,
+                   "offset": 0.2697867137638703}}
+    assert tuning_cases(load_scenario("scenarios/tune_nominal.toml"), "PID")[0].sensing is None
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (('enc2.theta = "plant.theta2"', 'enc2.theta = "plant.theta1"'),
+     "connections: enc1.theta = plant.theta1, enc2.theta = plant.theta1, "),
+    (('enc2 = "EncoderSpeed"\ncontroller = "FuzzyPID"',
+      'controller = "FuzzyPID"\nenc2 = "EncoderSpeed"'),
+     ("fmus: enc1, controller, enc2, plant (tuning steps the encoders, the controller, then "
+      "the plant)")),
+    (("enc2.smoothing = 4.0", "enc2.smoothing = 2.5"),
+     "parameters.enc2.smoothing = 2.5 must be a whole number"),
+])
+def test_tune_refuses_a_rig_it_does_not_model_with_exit_2(tmp_path, capsys, edit, message):
+    text = RIG.read_text()
+    assert edit[0] in text
+    scenario = tmp_path / "rig.toml"
+    scenario.write_text(text.replace(*edit, 1))
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(scenario), "--controller", "PID", "--population", "5",
+                 "--generations", "1", "-o", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_the_scalar_loop_with_encoders_is_the_rig_fmus_through_the_master(fmu_dir):
+    """simulate_loop with a rig case's encoders against the EncoderSpeed, PID and plant FMUs
+    of scenarios/fig10_rig_disturbance.toml (its load step) in the master's gauss-seidel
+    run: the same speeds and commands."""
+    import dataclasses
+
+    from flexjoint.cosim.master import Master
+    from flexjoint.scenarios.runner import experiment_for, prepare
+
+    scenario, infos = prepare([RIG_DISTURBANCE], fmu_dir)[0]
+    run = next(r for r in scenario.runs if r.name == "pid")
+    experiment = dataclasses.replace(experiment_for(scenario, run, infos[run.name]),
+                                     stop_time=3.0,
+                                     record=["plant.omega1", "plant.omega2", "plant.e_a"])
+    with Master() as master:
+        theirs = master.simulate(experiment)
+    case = _rig_case(RIG_DISTURBANCE, "PID", 3.0)
+    ours = simulate_loop(ClosedLoop("PID", PID_DEFAULTS, case.plant_params), case.omega_ref,
+                         case.stop_time, case.h, case.disturbances, None, case.sensing)
+    assert np.max(np.abs(ours["omega1"] - theirs["plant.omega1"])) <= 1e-12
+    assert np.max(np.abs(ours["omega2"] - theirs["plant.omega2"])) <= 1e-12
+    assert np.max(np.abs(ours["e_a"][:-1] - theirs["plant.e_a"][1:])) <= 1e-12
+    true_speeds = simulate_loop(ClosedLoop("PID", PID_DEFAULTS, case.plant_params),
+                                case.omega_ref, case.stop_time, case.h, case.disturbances)
+    assert np.max(np.abs(true_speeds["omega2"] - ours["omega2"])) > 1e-3  # the encoders count
+
+
+@pytest.mark.parametrize(("controller", "plants"), [
+    ("PID", None), ("PID", PLANTS[:2]), ("FuzzyPID", None)])
+def test_the_batch_cost_of_a_rig_case_is_case_cost(controller, plants):
+    """A few candidates on the rig with its load step: PopulationCosts (the batch engine's
+    lanes with the case's encoders) charges what case_cost and robust_cost charge."""
+    from scipy.stats import qmc
+
+    from flexjoint.studies.batch_tuning import PopulationCosts
+
+    cases = [_rig_case(RIG_DISTURBANCE, controller, 3.0)]
+    names = list(BOUNDS[controller])
+    bounds = np.array([BOUNDS[controller][n] for n in names])
+    vectors = bounds[:, 0] + qmc.LatinHypercube(d=len(names), seed=4).random(5) * (
+        bounds[:, 1] - bounds[:, 0])
+    batch = PopulationCosts(controller, names, cases, plants)(vectors)
+    for vector, cost in zip(vectors, batch, strict=True):
+        params = dict(zip(names, vector.tolist()))
+        expected = (case_cost(controller, params, cases[0]) if plants is None
+                    else robust_cost(controller, params, cases, plants))
+        assert cost == expected
+
+
+def test_the_batch_search_on_the_rig_is_the_scalar_search():
+    """The search with trials stopped early, on a rig case: the scalar loop's search."""
+    cases = [_rig_case(RIG_DISTURBANCE, "PID", 2.6)]
+    batch = tune("PID", cases, population=8, maxiter=3, seed=5)
+    params, cost = _scalar_search("PID", cases, 8, 3, 5)
+    assert batch.cost == cost
+    assert {n: batch.params[n] for n in params} == params
+
+
+def test_flexjoint_tune_on_the_rig(tmp_path, capsys):
+    """The issue's command: the tuned PID's cost is its cost on the rig (encoders in the
+    loop), not on the loop with the true speeds."""
+    import dataclasses
+
+    out = tmp_path / "rig_pid.toml"
+    assert main(["tune", str(RIG), "--controller", "PID", "--population", "6",
+                 "--generations", "2", "--workers", "1", "-o", str(out)]) == 0
+    tuned = load_parameter_file(out)["PID"]
+    case = _rig_case(RIG, "PID", 10.0)
+    [line] = [line for line in capsys.readouterr().out.splitlines()
+              if line.startswith("case 1: cost ")]
+    cost = case_cost("PID", tuned, case)
+    assert line.startswith(f"case 1: cost {cost:.4f};")
+    assert f"{cost:.4f}" != f"{case_cost('PID', tuned, dataclasses.replace(case, sensing=None)):.4f}"

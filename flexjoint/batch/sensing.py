@@ -40,7 +40,7 @@ from flexjoint.fmu.encoder.core import (
 )
 from flexjoint.fmu.encoder.variables import DEFAULTS
 
-__all__ = ["PARAMETERS", "SENSED", "EncoderLanes"]
+__all__ = ["PARAMETERS", "SENSED", "EncoderLanes", "encoder_values", "scalar_encoder"]
 
 PARAMETERS = ("counts_per_rev", "gear_ratio", "smoothing", "offset")
 """The encoder's parameters, named as in the FMU."""
@@ -48,6 +48,19 @@ PARAMETERS = ("counts_per_rev", "gear_ratio", "smoothing", "offset")
 SENSED = {"omega1": 0, "omega2": 2}
 """The speeds an encoder can measure in place of the true one, each with the column of the
 plant's state it samples: ``omega1`` from ``theta1``, ``omega2`` from ``theta2``."""
+
+
+def encoder_values(params: Mapping[str, float]) -> dict[str, float]:
+    """An encoder's :data:`PARAMETERS` from ``params`` (others ignored), the FMU's defaults
+    where missing."""
+    return {**DEFAULTS, **{k: float(params[k]) for k in PARAMETERS if k in params}}
+
+
+def scalar_encoder(params: Mapping[str, float]) -> Encoder:
+    """The core's scalar :class:`~flexjoint.fmu.encoder.core.Encoder` of ``params`` (named
+    as in the FMU, defaults where missing; :func:`encoder_values`), with no sample taken."""
+    values = encoder_values(params)
+    return Encoder(*(values[k] for k in PARAMETERS))
 
 
 class EncoderLanes:
@@ -71,8 +84,7 @@ class EncoderLanes:
 
     def __init__(self, params: Sequence[Mapping[str, float]], h: float, name: str = "encoder"
                  ) -> None:
-        values = [{**DEFAULTS, **{k: float(p[k]) for k in PARAMETERS if k in p}}
-                  for p in params]
+        values = [encoder_values(p) for p in params]
         for lane, lane_values in enumerate(values):
             problems = validate(lane_values)
             if problems:
@@ -155,7 +167,7 @@ class EncoderLanes:
     def _refusal(self, lane: int, theta: float) -> str:
         """Why the FMU of ``lane`` refuses a sample of ``theta``: the scalar encoder's words,
         from the lane's state."""
-        encoder = Encoder(*(self.params[lane][k] for k in PARAMETERS))
+        encoder = scalar_encoder(self.params[lane])
         if self._taken:
             slots = len(self._ring)
             kept = min(self._taken - 1, int(self.smoothing[lane]) - 1)

@@ -6,8 +6,9 @@ Differential evolution with deferred updating evaluates a generation's candidate
 (:func:`flexjoint.studies.tuning.response_cost`, the cost of
 :func:`~flexjoint.studies.tuning.case_cost` on the same rows), summed over the cases and,
 for robust tuning, taken as the percentile over the plants (infinite when a plant's response
-is not).  Each lane is the scalar closed loop to the bit (``tests/test_batch.py``), so a
-candidate costs what :func:`~flexjoint.studies.tuning.case_cost` and
+is not).  Each lane is the scalar closed loop to the bit (``tests/test_batch.py``; on the
+rig, the loop with the case's encoders, ``tests/test_batch_encoder.py``), so a candidate
+costs what :func:`~flexjoint.studies.tuning.case_cost` and
 :func:`~flexjoint.studies.tuning.robust_cost` charge it.
 
 :class:`PopulationMap` is the map-like that scipy's ``workers`` takes: it hands the whole
@@ -129,7 +130,8 @@ class PopulationCosts:
                 hopeless = np.array([self._candidate(row) for row in floors]) > parents
                 return np.repeat(hopeless, len(plants))
 
-        run = BatchLoop(self.controller, params, lane_plants, case.h).run(
+        encoders = {speed: [encoder] * count for speed, encoder in (case.sensing or {}).items()}
+        run = BatchLoop(self.controller, params, lane_plants, case.h, encoders).run(
             steps, omega_ref=case.omega_ref, tau_d2=tau, noise_omega2=noise,
             record=("omega2",), stop=stop, every=STOP_EVERY)
         speeds = run.signals["omega2"]

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.stats import qmc
 
+from flexjoint.batch.sensing import SENSED, scalar_encoder
 from flexjoint.cosim.events import first_step_at
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.scenarios.metrics import BAND, response_metrics, vibration_metrics
@@ -86,6 +87,10 @@ class TuningCase:
 
     ``limits`` are upper limits on metrics of :data:`LIMITABLE` (metric, limit in percent or
     seconds): each unit a response exceeds one by costs :data:`LIMIT_PENALTY`.
+
+    ``sensing``, on the rig (``scenarios/fig10_rig.toml``): the speeds the controller sees
+    through an encoder (``omega1``, ``omega2``), each with the encoder's parameters (named as
+    in the ``EncoderSpeed`` FMU); None: it sees the plant's speeds.
     """
 
     omega_ref: float
@@ -97,6 +102,7 @@ class TuningCase:
     noise_start: float | None = None
     controller_params: Mapping[str, float] = field(default_factory=dict)
     limits: tuple[tuple[str, float], ...] = ()
+    sensing: Mapping[str, Mapping[str, float]] | None = None
 
 
 @dataclass(frozen=True)
@@ -133,7 +139,7 @@ def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
     loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
                       case.plant_params)
     rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
-                         case.measurement_noise)
+                         case.measurement_noise, case.sensing)
     return response_cost(case, rows["time"], rows["omega2"], noise)
 
 
@@ -151,7 +157,7 @@ def case_metrics(controller: str, params: Mapping[str, float], case: TuningCase
     loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
                       case.plant_params)
     rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
-                         case.measurement_noise)
+                         case.measurement_noise, case.sensing)
     _, first_event = case_events(case)
     t = rows["time"]
     metrics = response_metrics(t, rows["omega2"], case.omega_ref, disturbance=first_event,
@@ -398,7 +404,8 @@ def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[Tu
 
 def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,
                   disturbances: Sequence[tuple[float, float]] = (),
-                  measurement_noise: np.ndarray | None = None) -> np.ndarray:
+                  measurement_noise: np.ndarray | None = None,
+                  sensing: Mapping[str, Mapping[str, float]] | None = None) -> np.ndarray:
     """Run the core loop from rest; return a structured array ``time`` + :data:`LOOP_RECORD`.
 
     Parameters
@@ -414,14 +421,21 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
         :func:`flexjoint.cosim.events.first_step_at`).
     measurement_noise : ndarray, optional
         Added to the speed of joint II that the controller sees, one value per step.
+    sensing : mapping, optional
+        The rig: speeds (``omega1``, ``omega2``) the controller sees through an encoder, each
+        with its parameters (:attr:`TuningCase.sensing`).  The encoders (the core's
+        ``Encoder``) sample the joints' angles at ``t_k``, in the mapping's order, and the
+        controller sees their estimates (noise added to joint II's), as the master's
+        gauss-seidel run of the rig's FMUs.
 
     Returns
     -------
     ndarray
         Row k holds the plant at ``t_k = k h`` and the command and gains computed at ``t_k``
         (applied on ``[t_k, t_k + h)``; the last row repeats them).  From a step the plant
-        discards (its result not finite) on, the rows are NaN.  The master records that
-        command one row later, with the plant state it produced.
+        discards (its result not finite) or an encoder refuses (a count beyond 2**53) on, the
+        rows are NaN.  The master records that command one row later, with the plant state
+        it produced.
     """
     loop.reset()
     steps = round(stop_time / h)
@@ -429,13 +443,26 @@ def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float
     for when, value in sorted(disturbances):
         tau[first_step_at(when, 0.0, h):] = value
     e_a, gains = 0.0, (0.0,) * 6
+    sensors = [(speed, SENSED[speed], scalar_encoder(params))
+               for speed, params in (sensing or {}).items()]
     rows = []
     for k in range(steps + 1):
-        theta1, omega1, theta2, omega2, _ = loop.plant.state_list()
+        state = loop.plant.state_list()
+        theta1, omega1, theta2, omega2, _ = state
         if k < steps:
-            seen = None if measurement_noise is None else omega2 + float(measurement_noise[k])
-            out = loop.step(omega_ref, float(tau[k]), h, measured_omega2=seen)
-            if out is None:  # the plant discarded the step: the run ends here, as NaN
+            measured, refused = {}, False
+            for speed, column, sensor in sensors:  # the encoders sample first
+                problem, count, count_speed, measured[speed] = sensor.next_sample(
+                    state[column], h)
+                refused = refused or bool(problem)
+                sensor.take(count, count_speed)
+            seen = measured.get("omega2")
+            if measurement_noise is not None:
+                seen = (omega2 if seen is None else seen) + float(measurement_noise[k])
+            out = None if refused else loop.step(omega_ref, float(tau[k]), h,
+                                                 measured_omega2=seen,
+                                                 measured_omega1=measured.get("omega1"))
+            if out is None:  # refused or discarded: the run ends here, as NaN
                 rows += [(j * h, *[math.nan] * len(LOOP_RECORD)) for j in range(k, steps + 1)]
                 break
             e_a, gains = out.e_a, out.gains

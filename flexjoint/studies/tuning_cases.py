@@ -2,7 +2,10 @@
 
 Each scenario contributes its runs whose ``controller`` instance is the chosen model: the
 setpoint step from rest, its ``tau_d2`` step events, its plant parameter overrides and its
-measurement noise on ``controller.omega2`` (the very samples the master would add).  The
+measurement noise on ``controller.omega2`` (the very samples the master would add).  A run
+is the closed loop (the controller sees the plant's speeds) or the rig of
+``scenarios/fig10_rig.toml`` (it sees the estimates of ``EncoderSpeed`` instances stepped
+before it, with their parameters from the run: :attr:`TuningCase.sensing`).  The
 cost and the search are those of :mod:`flexjoint.studies.tuning`.  Robust tuning searches
 over a fixed set of sampled plants (:func:`robust_plants`) for the worst case or a
 percentile of the cost.  The result is written as a parameter file (``[FuzzyPID]`` or
@@ -19,13 +22,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flexjoint.atomic import write_text_atomically
+from flexjoint.batch.sensing import encoder_values
 from flexjoint.cosim.events import input_schedule
 from flexjoint.cosim.names import split_name, values_of
 from flexjoint.errors import UserError
+from flexjoint.fmu.encoder.core import validate as validate_encoder
 from flexjoint.fmu.plant.parameters import DEFAULTS as PLANT_DEFAULTS
 from flexjoint.fmu.plant.parameters import validate as validate_plant
 from flexjoint.params import format_toml, load_parameter_file
 from flexjoint.scenarios.schema import Run, Scenario, load_scenario
+from flexjoint.studies.batch_runs import ENCODER_MODEL, encoders_of, loop_connections
 from flexjoint.studies.sweep import Variation, sample_table
 from flexjoint.studies.tuning import (
     BOUNDS,
@@ -265,9 +271,35 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
         if event.variable != "controller.omega2":
             raise UserError(f"{source}: events: noise on {event.variable} cannot be tuned for "
                             "(supported: controller.omega2)")
+    sensing = _sensing(scenario, run)
     steps = round((scenario.stop_time - scenario.start_time) / scenario.step_size)
     noise = input_schedule(0.0, (), run.noises, scenario.start_time, scenario.step_size,
                            steps) if run.noises else None  # the master's very samples
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
                       tuple((e.time, e.value) for e in run.steps), plant, noise,
-                      run.noise_start(), controller)
+                      run.noise_start(), controller, sensing=sensing)
+
+
+def _sensing(scenario: Scenario, run: Run) -> dict[str, dict[str, float]] | None:
+    """The encoders a run's controller sees the speeds through (None: the plant's speeds);
+    a run that is neither the loop nor the rig is refused."""
+    where = f"{scenario.source}: runs.{run.name}"
+    encoders = encoders_of(run)
+    if dict(run.connections) != loop_connections(encoders):
+        shown = ", ".join(f"{k} = {v}" for k, v in run.connections.items()) or "none"
+        raise UserError(f"{where}: connections: {shown} (tuning runs the loop plant.e_a = "
+                        "controller.e_a, controller.omega2 = plant.omega2, controller.omega1 "
+                        "= plant.omega1, or the rig: controller.omega2 = ENC.omega with "
+                        f"ENC.theta = plant.theta2, ENC an {ENCODER_MODEL}, omega1 likewise)")
+    order = [*(name for name in run.fmus if name in encoders.values()), "controller", "plant"]
+    if list(run.fmus) != order:
+        raise UserError(f"{where}: fmus: {', '.join(run.fmus)} (tuning steps the encoders, "
+                        "the controller, then the plant)")
+    if not encoders:
+        return None
+    sensing = {}
+    for speed, instance in encoders.items():
+        sensing[speed] = encoder_values(values_of(instance, run.parameters))
+        for problem in validate_encoder(sensing[speed]):
+            raise UserError(f"{scenario.source}: parameters.{instance}.{problem}")
+    return sensing
