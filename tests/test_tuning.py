@@ -404,3 +404,50 @@ def test_flexjoint_tune_on_the_rig(tmp_path, capsys):
     cost = case_cost("PID", tuned, case)
     assert line.startswith(f"case 1: cost {cost:.4f};")
     assert f"{cost:.4f}" != f"{case_cost('PID', tuned, dataclasses.replace(case, sensing=None)):.4f}"
+
+
+HELD = (("settling_time_s", 0.15), ("overshoot_pct", 0.5))
+
+
+def test_robust_tuning_holds_the_limits_at_the_nominal_plant_only():
+    """With limits, the percentile is over the nominal plant and the sampled ones of the
+    costs without limits, and the nominal plant's penalty is added (computed here from
+    the metrics of its run)."""
+    from flexjoint.scenarios.metrics import response_metrics
+
+    free = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),))
+    held = TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),), limits=HELD)
+    params = {**PID_DEFAULTS, "Kp0": 1.2}
+    each = [case_cost("PID", params, TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),),
+                                                plant_params=plant))
+            for plant in ({}, *PLANTS[:2])]
+    rows = simulate_loop(ClosedLoop("PID", {**params, "u_max": 24.0}), REF, 1.0, H,
+                         ((0.6, -1e-3),))
+    m = response_metrics(rows["time"], rows["omega2"], REF, disturbance=0.6)
+    penalty = 100 * (max(0.0, m["settling_time_s"] - 0.15) + max(0.0, m["overshoot_pct"] - 0.5))
+    assert penalty > 0
+    assert robust_cost("PID", params, [held], PLANTS[:2]) == pytest.approx(max(each) + penalty,
+                                                                           rel=1e-12)
+    assert robust_cost("PID", params, [free], PLANTS[:2]) == max(each[1:])
+
+
+@pytest.mark.parametrize("controller", ["PID", pytest.param("FuzzyPID",
+                                                            marks=pytest.mark.slow)])
+def test_the_batch_cost_and_search_with_held_limits_are_the_scalar_ones(controller):
+    from scipy.stats import qmc
+
+    from flexjoint.studies.batch_tuning import PopulationCosts
+
+    cases = [TuningCase(REF, 1.0, disturbances=((0.6, -1e-3),), limits=HELD)]
+    names = list(BOUNDS[controller])
+    bounds = np.array([BOUNDS[controller][n] for n in names])
+    vectors = bounds[:, 0] + qmc.LatinHypercube(d=len(names), seed=4).random(5) * (
+        bounds[:, 1] - bounds[:, 0])
+    batch = PopulationCosts(controller, names, cases, PLANTS[:2])(vectors)
+    for vector, cost in zip(vectors, batch, strict=True):
+        assert cost == robust_cost(controller, dict(zip(names, vector.tolist())), cases,
+                                   PLANTS[:2])
+    searched = tune(controller, cases, population=8, maxiter=3, seed=5, plants=PLANTS[:2])
+    params, cost = _scalar_search(controller, cases, 8, 3, 5, PLANTS[:2])
+    assert searched.cost == cost
+    assert {n: searched.params[n] for n in params} == params

@@ -48,8 +48,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                              "equivalent fuzzy PID (scales 0), so it ends no worse on the cost")
     parser.add_argument("--hold-requirements", action="store_true",
                         help="hold each run to its scenario's [[requirements]] on metrics "
-                             "(max of overshoot, settling, recovery, deviation, RMS), on "
-                             "every sampled plant: each percent or second above costs 100")
+                             "(max of overshoot, settling, recovery, deviation, RMS) at its "
+                             "own plant: each percent or second above costs 100 (robust: "
+                             "the nominal plant joins the sampled ones)")
     robust = parser.add_argument_group(
         "robust tuning", "optimise the worst case (or a percentile) of the cost over a fixed "
         "set of plants sampled within ranges (Latin hypercube, the same --seed)")

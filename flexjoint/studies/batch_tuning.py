@@ -26,6 +26,7 @@ those of the trials run whole.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import multiprocessing
@@ -41,8 +42,11 @@ from flexjoint.studies.tuning import (
     FIXED,
     NoiseTerms,
     TuningCase,
+    limit_penalty,
+    limit_penalty_floor,
     response_cost,
     response_cost_floor,
+    robust_plant_set,
 )
 
 __all__ = ["STOP_EVERY", "PopulationCosts", "PopulationMap"]
@@ -74,7 +78,12 @@ class PopulationCosts:
         self.controller = controller
         self.names = tuple(names)
         self.cases = tuple(cases)
-        self.plants = None if plants is None else tuple(dict(p) for p in plants)
+        self.plants = None if plants is None else tuple(
+            dict(p) for p in robust_plant_set(cases, plants))
+        # robust tuning with limits: the plants are the nominal one (first) and the sampled
+        # ones; the cost's percentile is over them without the limits, plus the nominal
+        # plant's penalty (flexjoint.studies.tuning.robust_cost)
+        self.held = self.plants is not None and any(case.limits for case in cases)
         self.percentile = percentile
         self.noise = noise or NoiseTerms()
         self._lanes: dict[tuple[int, int], PlantLanes] = {}  # (case, candidates) -> plants
@@ -92,20 +101,29 @@ class PopulationCosts:
                       for v in vectors]
         plants = self.plants or ({},)
         costs = np.zeros((len(candidates), len(plants)))
+        penalties = np.zeros(len(candidates))
         for number, case in enumerate(self.cases):
-            costs += self._case_costs(number, case, candidates, plants, costs, parents)
-        return [self._candidate(row) for row in costs]
+            case_costs, case_penalties = self._case_costs(number, case, candidates, plants,
+                                                          (costs, penalties), parents)
+            costs += case_costs
+            penalties += case_penalties
+        return [self._candidate(row, penalty) for row, penalty in zip(costs, penalties)]
 
-    def _candidate(self, row: np.ndarray) -> float:
-        """A candidate's cost from its cost on each plant."""
+    def _candidate(self, row: np.ndarray, penalty: float = 0.0) -> float:
+        """A candidate's cost from its cost on each plant (and, robust with limits, the
+        nominal plant's penalty)."""
         if self.plants is None:
             return float(row[0])
-        return math.inf if np.isinf(row).any() else float(np.percentile(row, self.percentile))
+        if np.isinf(row).any() or math.isinf(penalty):
+            return math.inf
+        return float(np.percentile(row, self.percentile)) + float(penalty)
 
     def _case_costs(self, number: int, case: TuningCase, candidates: list[dict[str, float]],
-                    plants: Sequence[Mapping[str, float]], before: np.ndarray,
-                    parents: np.ndarray | None) -> np.ndarray:
-        """(candidates, plants): each lane's cost of one case (``inf`` where stopped)."""
+                    plants: Sequence[Mapping[str, float]],
+                    before: tuple[np.ndarray, np.ndarray], parents: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each lane's cost of one case, (candidates, plants) (``inf`` where stopped), and
+        each candidate's penalty at the nominal plant (robust with limits; else 0)."""
         steps = round(case.stop_time / case.h)
         key = (number, len(candidates))
         if key not in self._lanes:
@@ -122,12 +140,20 @@ class PopulationCosts:
             noise = np.asarray(case.measurement_noise, dtype=float)[:steps]
         count = len(candidates) * len(plants)
         time = np.arange(steps + 1) * case.h
+        charged = dataclasses.replace(case, limits=()) if self.held else case
+        nominal = slice(0, count, len(plants))  # each candidate's first plant
         stop = None
         if parents is not None:
             def stop(rows: int, signals: dict[str, np.ndarray]) -> np.ndarray:
-                floors = response_cost_floor(case, time[:rows], signals["omega2"][:rows, :count],
-                                             self.noise).reshape(before.shape) + before
-                hopeless = np.array([self._candidate(row) for row in floors]) > parents
+                speeds = signals["omega2"][:rows, :count]
+                floors = response_cost_floor(charged, time[:rows], speeds, self.noise)
+                floors = floors.reshape(before[0].shape) + before[0]
+                penalties = before[1]
+                if self.held:
+                    penalties = penalties + limit_penalty_floor(case, time[:rows],
+                                                                speeds[:, nominal])
+                hopeless = np.array([self._candidate(row, penalty) for row, penalty
+                                     in zip(floors, penalties)]) > parents
                 return np.repeat(hopeless, len(plants))
 
         encoders = {speed: [encoder] * count for speed, encoder in (case.sensing or {}).items()}
@@ -135,9 +161,13 @@ class PopulationCosts:
             steps, omega_ref=case.omega_ref, tau_d2=tau, noise_omega2=noise,
             record=("omega2",), stop=stop, every=STOP_EVERY)
         speeds = run.signals["omega2"]
-        costs = [response_cost(case, run.time, speeds[:, lane], self.noise)
+        costs = [response_cost(charged, run.time, speeds[:, lane], self.noise)
                  for lane in range(count)]
-        return np.array(costs).reshape(len(candidates), len(plants))
+        penalties = np.zeros(len(candidates))
+        if self.held:
+            penalties = np.array([limit_penalty(case, run.time, speeds[:, lane])
+                                  for lane in range(0, count, len(plants))])
+        return np.array(costs).reshape(len(candidates), len(plants)), penalties
 
 
 class PopulationMap:

@@ -9,7 +9,8 @@ of the FMUs, without FMI):
 ``    + NOISE_WEIGHT * rms_deviation_pct``  (cases with noise on the measured speed, RMS
 after it starts; ``+ 100 * (rms_deviation_pct - limit)`` above a limit, if one is set)
 ``    + 100 * (metric - limit)``  for each of the case's limits a metric exceeds (its
-scenario's requirements, ``flexjoint tune --hold-requirements``)
+scenario's requirements, ``flexjoint tune --hold-requirements``; robust tuning holds them at
+the case's own plant, :func:`robust_cost`)
 
 where ``ITAE = integral of t * |omega_ref - omega2| / |omega_ref| dt`` over the step part, and
 the times and percentages are those of :mod:`flexjoint.scenarios.metrics` (a response that never
@@ -45,7 +46,8 @@ from flexjoint.scenarios.metrics import BAND, response_metrics, vibration_metric
 
 __all__ = ["BOUNDS", "FIXED", "LIMITABLE", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT",
            "NoiseTerms", "TuningCase", "TuningResult", "case_cost", "case_events", "case_metrics",
-           "response_cost", "response_cost_floor", "robust_cost", "simulate_loop", "tune"]
+           "limit_penalty", "limit_penalty_floor", "response_cost", "response_cost_floor",
+           "robust_cost", "robust_plant_set", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
 """Seconds charged for a settling or recovery time that does not exist within the run."""
@@ -136,11 +138,7 @@ class NoiseTerms:
 def case_cost(controller: str, params: Mapping[str, float], case: TuningCase,
               noise: NoiseTerms = NoiseTerms()) -> float:
     """The documented cost of one case for one parameter set (lower is better)."""
-    loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
-                      case.plant_params)
-    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
-                         case.measurement_noise, case.sensing)
-    return response_cost(case, rows["time"], rows["omega2"], noise)
+    return response_cost(case, *_response(controller, params, case), noise)
 
 
 def case_events(case: TuningCase) -> tuple[float | None, float | None]:
@@ -197,12 +195,43 @@ def response_cost(case: TuningCase, t: np.ndarray, y: np.ndarray,
         cost += _time(m["recovery_time_s"]) + 0.05 * m["max_deviation_pct"]
     if case.noise_start is not None:
         cost += noise.cost(m["rms_deviation_pct"])
-    for metric, limit in case.limits:
+    return cost + _penalty(case.limits, m)
+
+
+def limit_penalty(case: TuningCase, t: np.ndarray, y: np.ndarray) -> float:
+    """What a response pays for exceeding the case's limits: :data:`LIMIT_PENALTY` per
+    percent or second above each (the part of :func:`response_cost` its ``limits`` add).
+
+    Parameters
+    ----------
+    case : TuningCase
+        The case and its limits.
+    t, y : ndarray
+        The times and joint II's speed, as for :func:`response_cost`.
+
+    Returns
+    -------
+    float
+        0 without limits or within them; infinite when the response is not finite.
+    """
+    if not case.limits:
+        return 0.0
+    if not np.all(np.isfinite(y)):
+        return math.inf
+    _, first_event = case_events(case)
+    m = response_metrics(t, y, case.omega_ref, disturbance=first_event, noise=case.noise_start)
+    return _penalty(case.limits, m)
+
+
+def _penalty(limits: tuple[tuple[str, float], ...], m: Mapping[str, float | None]) -> float:
+    """:data:`LIMIT_PENALTY` times each metric's excess over its limit, summed."""
+    total = 0.0
+    for metric, limit in limits:
         value = m.get(metric)
         if value is None:  # a time that never comes: UNSETTLED, as the cost charges it
             value = UNSETTLED if metric.endswith("_s") else 0.0
-        cost += LIMIT_PENALTY * max(0.0, value - limit)
-    return cost
+        total += LIMIT_PENALTY * max(0.0, value - limit)
+    return total
 
 
 def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
@@ -233,6 +262,50 @@ def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
         No more than each run's cost (a hair below it: rounding is allowed for); infinite
         where a response is not finite.
     """
+    floor, so_far = _floor_terms(case, t, y, noise)
+    floor += _penalty_floor(case.limits, so_far)
+    floor *= 1.0 - 1e-9
+    return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
+
+
+def limit_penalty_floor(case: TuningCase, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """A lower bound of :func:`limit_penalty` from the start of the responses of many runs
+    (the metrics so far of :func:`response_cost_floor`).
+
+    Parameters
+    ----------
+    case : TuningCase
+        The case and its limits.
+    t : ndarray (k,)
+        The times of the rows known.
+    y : ndarray (k, L)
+        Joint II's speed in each of ``L`` runs at those times.
+
+    Returns
+    -------
+    ndarray (L,)
+        No more than each run's penalty; infinite where a response is not finite.
+    """
+    if not case.limits:
+        return np.zeros(y.shape[1])
+    _, so_far = _floor_terms(case, t, y, NoiseTerms())
+    floor = _penalty_floor(case.limits, so_far) * (1.0 - 1e-9)
+    return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
+
+
+def _penalty_floor(limits: tuple[tuple[str, float], ...], so_far: Mapping[str, np.ndarray]
+                   ) -> np.ndarray | float:
+    """:func:`_penalty` of lower bounds of the metrics (those known so far)."""
+    total: np.ndarray | float = 0.0
+    for metric, limit in limits:
+        if metric in so_far:
+            total = total + LIMIT_PENALTY * np.maximum(0.0, so_far[metric] - limit)
+    return total
+
+
+def _floor_terms(case: TuningCase, t: np.ndarray, y: np.ndarray, noise: NoiseTerms
+                 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The cost floor without the limits, and a lower bound of each metric it charges."""
     r = case.omega_ref
     scale = abs(r)
     band = BAND * scale
@@ -263,11 +336,7 @@ def response_cost_floor(case: TuningCase, t: np.ndarray, y: np.ndarray,
         excess = 0.0 if noise.limit is None else np.maximum(0.0, rms - noise.limit)
         floor += noise.weight * rms + LIMIT_PENALTY * excess
         so_far["rms_deviation_pct"] = rms
-    for metric, limit in case.limits:
-        if metric in so_far:
-            floor += LIMIT_PENALTY * np.maximum(0.0, so_far[metric] - limit)
-    floor *= 1.0 - 1e-9
-    return np.where(np.isfinite(y).all(axis=0), floor, math.inf)
+    return floor, so_far
 
 
 def _entry_floor(t: np.ndarray, error: np.ndarray, band: float, start: float, complete: bool
@@ -392,14 +461,40 @@ def robust_cost(controller: str, params: Mapping[str, float], cases: Sequence[Tu
     """The ``percentile`` (100: the worst) over ``plants`` of the summed cost of ``cases``.
 
     Each plant's parameters go over each case's own plant parameters.  A plant whose
-    response is not finite makes the cost infinite, whatever the percentile.
+    response is not finite makes the cost infinite, whatever the percentile.  Cases with
+    limits hold them at their own plant (:func:`robust_plant_set`): the percentile is of
+    the costs without the limits over the nominal plant and ``plants``, and the nominal
+    plant's :func:`limit_penalty` is added.
     """
+    plants = robust_plant_set(cases, plants)
+    free = [dataclasses.replace(case, limits=()) for case in cases]
     costs = [sum(case_cost(controller, params, dataclasses.replace(
-        case, plant_params={**case.plant_params, **plant}), noise) for case in cases)
+        case, plant_params={**case.plant_params, **plant}), noise) for case in free)
         for plant in plants]
-    if any(math.isinf(c) for c in costs):
+    penalty = sum(limit_penalty(case, *_response(controller, params, case)) for case in cases)
+    if any(math.isinf(c) for c in costs) or math.isinf(penalty):
         return math.inf
-    return float(np.percentile(costs, percentile))
+    return float(np.percentile(costs, percentile)) + penalty
+
+
+def robust_plant_set(cases: Sequence[TuningCase], plants: Sequence[Mapping[str, float]]
+                     ) -> list[Mapping[str, float]]:
+    """The plants robust tuning runs: ``plants``, after the cases' own (``{}``) when a case
+    has limits (the requirements hold at the nominal plant, the cost's percentile over
+    all)."""
+    if any(case.limits for case in cases):
+        return [{}, *plants]
+    return list(plants)
+
+
+def _response(controller: str, params: Mapping[str, float], case: TuningCase
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The times and joint II's speed of one case's run (the rows :func:`case_cost` reads)."""
+    loop = ClosedLoop(controller, {**FIXED, **case.controller_params, **params},
+                      case.plant_params)
+    rows = simulate_loop(loop, case.omega_ref, case.stop_time, case.h, case.disturbances,
+                         case.measurement_noise, case.sensing)
+    return rows["time"], rows["omega2"]
 
 
 def simulate_loop(loop: ClosedLoop, omega_ref: float, stop_time: float, h: float = 0.005,

@@ -111,9 +111,12 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
         with more than one worker must do it under ``if __name__ == "__main__":``.
     hold_requirements : bool
         Hold each case to its scenario's requirements on metrics (``[[requirements]]`` with
-        a ``metric`` of :data:`~flexjoint.studies.tuning.LIMITABLE` and a ``max``), on
-        every sampled plant: each percent or second above a ``max`` costs 100.  Signal
-        requirements are not held (``flexjoint test`` judges them).
+        a ``metric`` of :data:`~flexjoint.studies.tuning.LIMITABLE` and a ``max``) at the
+        case's own plant: each percent or second above a ``max`` costs 100.  Robust
+        tuning adds that plant to the sampled ones and charges the percentile of the cost
+        without the limits over all of them plus the nominal plant's penalty
+        (:func:`~flexjoint.studies.tuning.robust_cost`).  Signal requirements are not held
+        (``flexjoint test`` judges them).
     on_generation : callable, optional
         Called after each generation with (generation, best cost).
 
