@@ -451,3 +451,37 @@ def test_the_batch_cost_and_search_with_held_limits_are_the_scalar_ones(controll
     params, cost = _scalar_search(controller, cases, 8, 3, 5, PLANTS[:2])
     assert searched.cost == cost
     assert {n: searched.params[n] for n in params} == params
+
+
+UNGUARDED_TUNING = '''
+import sys
+import flexjoint
+from flexjoint.errors import UserError
+
+try:
+    flexjoint.tune_controller([sys.argv[1]], "PID", population=5, generations=1, workers=2)
+except UserError as error:
+    print("refused:", error)
+'''
+
+
+@pytest.mark.slow
+def test_a_tuning_script_without_the_main_guard_stops_with_the_reason(tmp_path):
+    """Spawned workers import the script anew and die starting their own pool: the tuner
+    stops with a message naming the guard instead of starting workers for ever."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED_TUNING)
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(Path("scenarios/tune_nominal.toml").read_text()
+                        .replace("stop_time = 3.0", "stop_time = 0.5")
+                        .replace("time = 2.0", "time = 0.3"))
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(script), str(scenario)], capture_output=True,
+                          text=True, timeout=120, check=False,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert "refused: a worker process of the tuner died" in done.stdout, done.stderr[-2000:]
+    assert 'if __name__ == "__main__":' in done.stdout

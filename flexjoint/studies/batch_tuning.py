@@ -31,6 +31,8 @@ import itertools
 import math
 import multiprocessing
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Self
 
 import numpy as np
@@ -38,6 +40,7 @@ import numpy as np
 from flexjoint.batch.loop import BatchLoop
 from flexjoint.batch.plant import PlantLanes
 from flexjoint.cosim.events import first_step_at
+from flexjoint.errors import UserError
 from flexjoint.studies.tuning import (
     FIXED,
     NoiseTerms,
@@ -210,13 +213,22 @@ class PopulationMap:
         if self.workers == 1 or len(vectors) < 2:
             return self.costs(vectors, parents)
         if self._pool is None:
-            context = multiprocessing.get_context("spawn")
-            self._pool = context.Pool(self.workers, initializer=_start_worker,
-                                      initargs=(self.costs,))
+            self._pool = ProcessPoolExecutor(self.workers,
+                                             mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_start_worker, initargs=(self.costs,))
         bounds = np.linspace(0, len(vectors), min(self.workers, len(vectors)) + 1).astype(int)
         chunks = [(vectors[a:b], None if parents is None else parents[a:b])
                   for a, b in itertools.pairwise(bounds.tolist())]
-        return [cost for part in self._pool.map(_evaluate, chunks) for cost in part]
+        try:
+            parts = list(self._pool.map(_evaluate, chunks))
+        except BrokenProcessPool as error:
+            self.close()
+            raise UserError(
+                "a worker process of the tuner died (exit while starting or evaluating): a "
+                "script that tunes with workers > 1 needs the `if __name__ == \"__main__\":` "
+                "guard (the workers are spawned and import it anew); workers=1 tunes in this "
+                "process and shows any other error") from error
+        return [cost for part in parts for cost in part]
 
     def generation(self, population_energies: np.ndarray) -> None:
         """The population's costs after a generation: what the next trials must beat."""
@@ -225,8 +237,7 @@ class PopulationMap:
     def close(self) -> None:
         """End the worker processes."""
         if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
+            self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
     def __enter__(self) -> Self:

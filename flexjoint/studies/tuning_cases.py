@@ -108,7 +108,8 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
     workers : int, optional
         Processes evaluating candidates (default: the number of cores; 1: this process
         alone).  Worker processes import the main script anew, so a script that calls this
-        with more than one worker must do it under ``if __name__ == "__main__":``.
+        with more than one worker must do it under ``if __name__ == "__main__":`` (without
+        it the workers die starting and the tuning stops with a UserError saying so).
     hold_requirements : bool
         Hold each case to its scenario's requirements on metrics (``[[requirements]]`` with
         a ``metric`` of :data:`~flexjoint.studies.tuning.LIMITABLE` and a ``max``) at the
