@@ -9,8 +9,15 @@ every lane of a batch that needs it at once: the same loop, the same scan, the s
 iterations with the same arithmetic, each lane with its own bracket, the matrix exponentials
 of all lanes in one stacked evaluation (:func:`expm_lanes`).  Numpy hands each lane's
 products to the same BLAS and LAPACK routines, with the same shapes, as the core, so each
-lane's result is the core's to the bit (``tests/test_batch.py`` holds the two equal); the
-core's caches (the scan matrices) are read and filled as the core would.
+lane's result is the core's to the bit (``tests/test_batch.py`` holds the two equal).
+
+What the core caches, the batch keeps per lane and stuck pattern
+(:class:`~flexjoint.batch.plant.PlantLanes`): the step matrix over ``h``
+(:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS`` and whether the mode's
+balancing spreads the states (:func:`balance_spreads`), each computed once, for all the
+lanes that need it at once, with the core's operations.  The state at the located event is
+the one the root finding computed at the crossed end of its bracket (the core computes the
+same product once more).
 
 A lane whose step the core would discard (a result that is not finite, more than
 ``_MAX_EVENTS_PER_STEP`` events) is handed back, and its integrator takes the step itself,
@@ -28,9 +35,12 @@ from flexjoint.fmu.plant import core, expm
 if TYPE_CHECKING:
     from flexjoint.batch.plant import PlantLanes
 
-__all__ = ["expm_lanes", "step_with_events"]
+__all__ = ["balance_spreads", "exact_matrices", "expm_lanes", "step_matrices",
+           "step_with_events"]
 
 _OMEGA = list(core._OMEGA)
+_EYE4 = np.eye(4)
+_OMEGA_ROWS = np.eye(9)[_OMEGA]
 
 
 def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
@@ -43,28 +53,43 @@ def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.nda
     """
     if counts is None:  # the squarings of each 1-norm, the sum over rows as expm sums it
         counts = _squarings(np.max(np.sum(np.abs(matrices), axis=1), axis=1))
-    most = int(counts.max(initial=0))
-    if most == 0:  # the common case inside a step: no scaling, no squaring
-        u, v = _pade13_parts(matrices)
-        return np.linalg.solve(v - u, v + u)
-    result = np.empty_like(matrices)
     special = counts > expm.PLAIN_SQUARINGS
+    if not special.any():
+        return _expm_plain(matrices, counts)
+    result = np.empty_like(matrices)
     for lane in np.flatnonzero(special).tolist():
         result[lane] = expm.expm(matrices[lane])
-    plain = np.flatnonzero(~special) if special.any() else slice(None)
-    if not special.all():
-        counts = counts[plain]
-        scaled = matrices[plain] / (2.0 ** counts)[:, None, None]
-        u, v = _pade13_parts(scaled)
-        square = np.linalg.solve(v - u, v + u)
-        for k in range(int(counts.max(initial=0))):
-            more = counts > k
-            if more.all():
-                square = square @ square
-            else:
-                square[more] = square[more] @ square[more]
-        result[plain] = square
+    plain = np.flatnonzero(~special)
+    if plain.size:
+        result[plain] = _expm_plain(matrices[plain], counts[plain])
     return result
+
+
+def _expm_plain(matrices: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The core's plain ``expm`` of each matrix of a stack (L, n, n), ``counts`` (each at
+    most ``PLAIN_SQUARINGS``) its squarings: scaled by ``2**-count``, the Pade approximant,
+    squared ``count`` times."""
+    most = int(counts.max(initial=0))
+    if most:
+        matrices = matrices / (2.0 ** counts)[:, None, None]
+    u, v = _pade13_parts(matrices)
+    square = np.linalg.solve(v - u, v + u)
+    if not most:  # the common case inside a step: no scaling, no squaring
+        return square
+    fewest = int(counts.min())
+    for _ in range(fewest):
+        square = np.matmul(square, square)
+    if fewest < most:  # the lanes by their squarings, most first: those left, a prefix
+        order = np.argsort(-counts, kind="stable")
+        square = square[order]
+        left = np.cumsum(np.bincount(counts, minlength=most + 1)[::-1])[::-1]
+        for k in range(fewest, most):
+            part = square[:left[k + 1]]
+            square[:left[k + 1]] = np.matmul(part, part)
+        result = np.empty_like(square)
+        result[order] = square
+        return result
+    return square
 
 
 def _squarings(norms: np.ndarray) -> np.ndarray:
@@ -95,6 +120,136 @@ def _pade13_parts(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, v
 
 
+def balance_spreads(augmented: np.ndarray) -> np.ndarray:
+    """Whether :func:`expm.balance` of each matrix of a stack (L, n, n) spreads its coupled
+    indices beyond ``PLAIN_SPREAD`` (``scaling_range(balance(a)[1], a) > PLAIN_SPREAD``, the
+    second value of the core's ``_scaling``).
+
+    The balancing's sweeps with its very operations, for all matrices at once: the sums of a
+    row and of a column added left to right (as ``sum`` adds plain floats), the same powers
+    of two, each matrix stopping after the first sweep that changes nothing, as ``balance``
+    stops.  The last step of ``balance`` scales only indices whose row is zero off the
+    diagonal, which are not coupled, so the spread does not depend on it.
+    """
+    count, n, _ = augmented.shape
+    rows = np.abs(augmented)  # rows[l, i, k]; columns[l, k, i] is the same matrix transposed
+    diagonal = np.arange(n)
+    rows[:, diagonal, diagonal] = 0.0
+    columns = np.ascontiguousarray(rows.transpose(0, 2, 1))
+    d = np.ones((count, n))
+    bound = rows.any(axis=2)  # a nonzero row off the diagonal
+    coupled = bound & columns.any(axis=2)
+    sweeping = np.ones(count, dtype=bool)
+    for _ in range(expm._BALANCE_SWEEPS):
+        changed = np.zeros(count, dtype=bool)
+        for i in range(n):
+            active = sweeping & bound[:, i]
+            if not active.any():
+                continue
+            column = _sum_left_to_right(columns[:, i])
+            row = _sum_left_to_right(rows[:, i])
+            active &= column != 0.0
+            f, c, r = np.ones(count), column.copy(), row.copy()
+            up = active & (c < r / 2.0)
+            while up.any():
+                c[up], r[up], f[up] = c[up] * 2.0, r[up] / 2.0, f[up] * 2.0
+                up &= c < r / 2.0
+            down = active & (c >= 2.0 * r)
+            while down.any():
+                c[down], r[down], f[down] = c[down] / 2.0, r[down] * 2.0, f[down] / 2.0
+                down &= c >= 2.0 * r
+            scaled = np.flatnonzero(active & (c + r < 0.95 * (column + row)))
+            if scaled.size:
+                factor = f[scaled][:, None]
+                rows[scaled, :, i] *= factor  # the column, then the row, as balance does
+                columns[scaled, i, :] *= factor
+                rows[scaled, i, :] /= factor
+                columns[scaled, :, i] /= factor
+                d[scaled, i] *= f[scaled]
+                changed[scaled] = True
+        sweeping &= changed
+        if not sweeping.any():
+            break
+    with np.errstate(invalid="ignore"):
+        spread = (np.max(np.where(coupled, d, -np.inf), axis=1)
+                  / np.min(np.where(coupled, d, np.inf), axis=1))
+    return np.where(coupled.any(axis=1), spread, 1.0) > expm.PLAIN_SPREAD
+
+
+def _sum_left_to_right(values: np.ndarray) -> np.ndarray:
+    """``values[:, 0] + values[:, 1] + ...`` for each row of (L, n)."""
+    total = values[:, 0].copy()
+    for k in range(1, values.shape[1]):
+        total += values[:, k]
+    return total
+
+
+def exact_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
+                   t: np.ndarray, ab: np.ndarray | None = None,
+                   spread: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`PlantIntegrator._exact_matrices` of each lane's stuck pattern over its ``t``:
+    ``[Phi | Gamma]`` (L, 5, 9) and ``[A | B]`` (L, 5, 9).
+
+    The plain exponentials of all lanes at once, a stuck joint's speed row then set to the
+    identity's, as the core sets it; a lane whose mode the core balances (its balancing
+    spreads the states far, or the matrix needs many squarings) takes its integrator's own
+    :meth:`_exact_matrices`.  ``ab`` and ``spread``, when given, are the lanes'
+    ``plants.mode_ab[lanes, patterns]`` and ``plants.spreads(lanes, patterns)``.
+    """
+    if ab is None:
+        ab = plants.mode_ab[lanes, patterns]
+    if spread is None:
+        spread = plants.spreads(lanes, patterns)
+    count = len(lanes)
+    augmented = np.zeros((count, 9, 9))
+    np.multiply(ab, t[:, None, None], out=augmented[:, :5, :])
+    norms = np.max(np.sum(np.abs(augmented), axis=1), axis=1)
+    counts = _squarings(norms)
+    balanced = (counts > expm.PLAIN_SQUARINGS) | spread
+    if not balanced.any():
+        pg = _expm_plain(augmented, counts)[:, :5, :]
+        plain = None
+    else:
+        pg = np.empty((count, 5, 9))
+        plain = np.flatnonzero(~balanced)
+        if plain.size:
+            pg[plain] = _expm_plain(augmented[plain], counts[plain])[:, :5, :]
+    if patterns.any():
+        for j, omega in enumerate(_OMEGA):
+            held = patterns & (1 << j) != 0
+            if plain is not None:
+                held &= ~balanced
+            if held.any():
+                pg[held, omega, :] = 0.0
+                pg[held, omega, omega] = 1.0
+    if plain is not None:
+        for k in np.flatnonzero(balanced).tolist():
+            pattern = int(patterns[k])
+            integrator = plants.integrators[int(lanes[k])]
+            pg[k] = integrator._exact_matrices(bool(pattern & 1), bool(pattern & 2),
+                                               float(t[k]))[0]
+    return pg, ab
+
+
+def step_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
+                  t: np.ndarray) -> np.ndarray:
+    """:meth:`PlantIntegrator._step_matrix` of each lane's stuck pattern over its ``t``
+    (L, 23, 9): the core's products of its exact matrices, stacked."""
+    pg, ab = exact_matrices(plants, lanes, patterns, t)
+    count = len(lanes)
+    z_end = np.zeros((count, 9, 9))
+    z_end[:, :5] = pg
+    z_end[:, 5:, 5:] = _EYE4
+    tz = plants.torque[lanes]
+    omega_rate = ab[:, _OMEGA, :]
+    torque_rate = np.matmul(tz[:, :, :5], ab)
+    return np.concatenate([
+        z_end, omega_rate, np.matmul(tz, z_end), torque_rate,
+        np.matmul(omega_rate, z_end), np.matmul(torque_rate, z_end), tz,
+        np.broadcast_to(_OMEGA_ROWS, (count, 2, 9)),
+    ], axis=1)
+
+
 class _Lanes:
     """The lanes of one event step: their plants' data, state, modes and time left."""
 
@@ -102,7 +257,6 @@ class _Lanes:
                  modes: np.ndarray) -> None:
         self.plants = plants
         self.index = lanes
-        self.integrators = [plants.integrators[lane] for lane in lanes.tolist()]
         self.torque_z = plants.torque[lanes]  # (L, 2, 9)
         self.friction = plants.friction[lanes]
         self.frictional = plants.frictional[lanes]
@@ -113,96 +267,6 @@ class _Lanes:
         """Each lane's stuck pattern (joint I stuck: 1, joint II stuck: 2)."""
         stuck = self.modes[rows] == 0.0
         return stuck[:, 0] + 2 * stuck[:, 1]
-
-    def exact(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_exact_matrices` of each lane's mode over its ``t``: ``[Phi | Gamma]``
-        (5 x 9) and ``[A | B]``.
-
-        The plain exponentials of all lanes at once, a stuck joint's speed row then set to
-        the identity's, as the core sets it; a lane whose mode the core balances (its
-        balancing spreads the states far, or the matrix needs many squarings) takes its
-        integrator's own :meth:`_exact_matrices`.
-        """
-        patterns = self.patterns(rows)
-        lanes = self.index[rows]
-        ab = self.plants.mode_ab[lanes, patterns]
-        augmented = np.zeros((len(rows), 9, 9))
-        np.multiply(ab, t[:, None, None], out=augmented[:, :5, :])
-        norms = np.max(np.sum(np.abs(augmented), axis=1), axis=1)
-        counts = _squarings(norms)
-        balanced = (counts > expm.PLAIN_SQUARINGS) | self.plants.spreads(lanes, patterns)
-        if not balanced.any():
-            pg = expm_lanes(augmented, counts)[:, :5, :]
-            plain = None
-        else:
-            pg = np.empty((len(rows), 5, 9))
-            plain = np.flatnonzero(~balanced)
-            if plain.size:
-                pg[plain] = expm_lanes(augmented[plain], counts[plain])[:, :5, :]
-        for j, omega in enumerate(_OMEGA):
-            held = patterns & (1 << j) != 0
-            if plain is not None:
-                held &= ~balanced
-            if held.any():
-                pg[held, omega, :] = 0.0
-                pg[held, omega, omega] = 1.0
-        if plain is not None:
-            stuck = self.modes[rows] == 0.0
-            for k in np.flatnonzero(balanced).tolist():
-                integrator = self.integrators[rows[k]]
-                pg[k] = integrator._exact_matrices(bool(stuck[k, 0]), bool(stuck[k, 1]),
-                                                   float(t[k]))[0]
-        return pg, ab
-
-    def propagate(self, rows: np.ndarray, t: np.ndarray, z: np.ndarray | None = None
-                  ) -> np.ndarray:
-        """Each lane's state after ``t`` in its current mode, from its ``z`` (or ``z``)."""
-        pg, _ = self.exact(rows, t)
-        start = self.z[rows] if z is None else z
-        return np.matmul(pg, start[:, :, None])[:, :, 0]
-
-    def torques(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
-                ) -> np.ndarray:
-        """The torque on each joint at state ``x`` (inputs from ``z``), as ``_crossed``."""
-        tz = self.torque_z[rows]
-        inputs = (self.z[rows] if z is None else z)[:, 5:, None]
-        return (np.matmul(tz[:, :, :5], x[:, :, None]) + np.matmul(tz[:, :, 5:], inputs)
-                )[:, :, 0]
-
-    def crossed(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
-                ) -> np.ndarray:
-        """:meth:`_crossed`: a sliding joint's speed reached or passed zero, a stuck one's
-        torque exceeds its friction."""
-        modes = self.modes[rows]
-        sliding = modes != 0.0
-        out = sliding & (modes * x[:, _OMEGA] <= 0.0)
-        if not sliding.all():
-            out |= ~sliding & (np.abs(self.torques(rows, x, z)) > self.friction[rows])
-        return (out & self.frictional[rows]).any(axis=1)
-
-    def guards(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_crossed` and :meth:`_guard_floor` (the smallest guard of the joints with
-        friction) at state ``x``, the torques worked out once for both."""
-        modes = self.modes[rows]
-        sliding = modes != 0.0
-        speed = modes * x[:, _OMEGA]
-        frictional = self.frictional[rows]
-        if sliding.all():
-            crossed = speed <= 0.0
-            values = speed
-        else:
-            torque = np.abs(self.torques(rows, x, z))
-            friction = self.friction[rows]
-            crossed = np.where(sliding, speed <= 0.0, torque > friction)
-            values = np.where(sliding, speed, friction - torque)
-        values = np.where(frictional, values, np.inf)
-        return (crossed & frictional).any(axis=1), np.minimum(values[:, 0], values[:, 1])
-
-    def guard_floor(self, rows: np.ndarray, x: np.ndarray, z: np.ndarray | None = None
-                    ) -> np.ndarray:
-        """:meth:`_guard_floor`: the smallest guard of the joints with friction."""
-        return self.guards(rows, x, self.z[rows] if z is None else z)[1]
 
     def resolve(self, rows: np.ndarray, e_a: np.ndarray, tau_d2: np.ndarray) -> None:
         """:meth:`_resolve_modes` for the lanes ``rows``: inputs into ``z``, modes anew."""
@@ -219,35 +283,73 @@ class _Lanes:
 
     def step_matrix(self, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
         """:meth:`_step_matrix` (uncached) of each lane's mode over its ``t``: (L, 23, 9)."""
-        pg, ab = self.exact(rows, t)
-        count = len(rows)
-        z_end = np.zeros((count, 9, 9))
-        z_end[:, :5] = pg
-        z_end[:, 5:, 5:] = np.eye(4)
-        tz = self.torque_z[rows]
-        omega_rate = ab[:, _OMEGA, :]
-        torque_rate = np.matmul(tz[:, :, :5], ab)
-        return np.concatenate([
-            z_end, omega_rate, np.matmul(tz, z_end), torque_rate,
-            np.matmul(omega_rate, z_end), np.matmul(torque_rate, z_end), tz,
-            np.broadcast_to(np.eye(9)[_OMEGA], (count, 2, 9)),
-        ], axis=1)
+        return step_matrices(self.plants, self.index[rows], self.patterns(rows), t)
 
-    def scan_matrices(self, rows: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        """The core's scan matrix ``Phi | Gamma`` over ``dt`` of each lane's mode, from its
-        integrator's cache (filled, as the core fills it, where missing)."""
-        stuck = self.modes[rows] == 0.0
-        keys = [(bool(s[0]), bool(s[1]), float(d)) for s, d in zip(stuck, dt)]
-        found = [self.integrators[r]._scan_cache.get(key) for r, key in zip(rows, keys)]
-        missing = [k for k, pg in enumerate(found) if pg is None]
-        if missing:
-            computed = self.exact(rows[missing], dt[missing])[0]
-            for k, pg in zip(missing, computed):
-                cache = self.integrators[rows[k]]._scan_cache
-                if len(cache) > 64:
-                    cache.clear()
-                cache[keys[k]] = found[k] = pg
-        return np.array(found)
+
+class _Fixed:
+    """Lanes of an event step in their current modes, with what stays fixed while the scan
+    and the root finding move along the step: the modes, the matrices ``[A | B]``, whether
+    the core balances them, the inputs' part of the torques."""
+
+    def __init__(self, group: _Lanes, rows: np.ndarray) -> None:
+        plants = group.plants
+        self.plants = plants
+        self.lanes = group.index[rows]
+        self.patterns = group.patterns(rows)
+        self.z = group.z[rows]  # (L, 9), a copy
+        self.modes = group.modes[rows]
+        self.sliding = self.modes != 0.0
+        self.all_sliding = bool(self.sliding.all())
+        self.frictional = group.frictional[rows]
+        self.friction = group.friction[rows]
+        self._ab: np.ndarray | None = None
+        self._spread: np.ndarray | None = None
+        if not self.all_sliding:  # the core's torques: tz[:, :5] @ x + tz[:, 5:] @ z[5:]
+            tz = group.torque_z[rows]
+            self.tz_state = tz[:, :, :5]
+            self.tz_inputs = np.matmul(tz[:, :, 5:], self.z[:, 5:, None])[:, :, 0]
+
+    def propagate(self, sub: np.ndarray | slice, t: np.ndarray) -> np.ndarray:
+        """:meth:`_propagate`: the state (5,) of the lanes ``sub`` after their ``t`` from
+        their ``z``."""
+        if self._ab is None:
+            self._ab = self.plants.mode_ab[self.lanes, self.patterns]
+            self._spread = self.plants.spreads(self.lanes, self.patterns)
+        pg = exact_matrices(self.plants, self.lanes[sub], self.patterns[sub], t,
+                            self._ab[sub], self._spread[sub])[0]
+        return np.matmul(pg, self.z[sub][:, :, None])[:, :, 0]
+
+    def guards(self, sub: np.ndarray | slice, x: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_crossed` and :meth:`_guard_floor` (the smallest guard of the joints with
+        friction) of the lanes ``sub`` at state ``x``."""
+        modes = self.modes[sub]
+        speed = modes * x[:, _OMEGA]
+        frictional = self.frictional[sub]
+        if self.all_sliding:
+            crossed = speed <= 0.0
+            values = speed
+        else:
+            torque = np.matmul(self.tz_state[sub], x[:, :, None])[:, :, 0]
+            torque += self.tz_inputs[sub]
+            torque = np.abs(torque)
+            friction = self.friction[sub]
+            sliding = self.sliding[sub]
+            crossed = np.where(sliding, speed <= 0.0, torque > friction)
+            values = np.where(sliding, speed, friction - torque)
+        values = np.where(frictional, values, np.inf)
+        return (crossed & frictional).any(axis=1), np.minimum(values[:, 0], values[:, 1])
+
+    def crossed(self, sub: np.ndarray | slice, x: np.ndarray) -> np.ndarray:
+        """:meth:`_crossed` of the lanes ``sub`` at state ``x``: a sliding joint's speed
+        reached or passed zero, a stuck one's torque exceeds its friction."""
+        modes = self.modes[sub]
+        out = modes * x[:, _OMEGA] <= 0.0
+        if not self.all_sliding:
+            torque = np.matmul(self.tz_state[sub], x[:, :, None])[:, :, 0]
+            torque += self.tz_inputs[sub]
+            out = np.where(self.sliding[sub], out, np.abs(torque) > self.friction[sub])
+        return (out & self.frictional[sub]).any(axis=1)
 
 
 def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes: np.ndarray,
@@ -293,9 +395,11 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
         search = needs_search(ends, group.modes[todo], group.friction[todo],
                               group.frictional[todo], t_left[todo][:, None])
         t_event = np.full(len(todo), np.nan)
+        x_event = np.empty((len(todo), 5))
         if search.any():
             where = np.flatnonzero(search)
-            t_event[where] = _first_event(group, todo[where], t_left[todo[where]])
+            t_event[where], x_event[where] = _first_event(group, todo[where],
+                                                          t_left[todo[where]], h)
         no_event = np.isnan(t_event)
         if no_event.any():
             finished = todo[no_event]
@@ -307,7 +411,7 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
             todo = moving
             break
         times = t_event[~no_event]
-        group.z[moving, :5] = group.propagate(moving, times)
+        group.z[moving, :5] = x_event[~no_event]  # the core's _propagate(t_event)
         _snap_stopped_joints(group, moving)
         t_left[moving] -= times
         done = moving[t_left[moving] <= 0.0]
@@ -322,69 +426,96 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
     return group.z, sorted(refused)
 
 
-def _first_event(group: _Lanes, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _first_event(group: _Lanes, rows: np.ndarray, t: np.ndarray, h: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """:meth:`_first_event`: the time of each lane's first mode change within ``(0, t]``,
-    NaN where there is none."""
+    NaN where there is none, and the state (5,) there (the product the core's
+    :meth:`_propagate` gives at that time; undefined where there is none)."""
+    fixed = _Fixed(group, rows)
     dt = t / core._SCAN_POINTS
-    pg = group.scan_matrices(rows, dt)
-    z = group.z[rows].copy()
+    whole = t == h
+    if whole.all():  # a whole step: the scan matrix over h / 8 of each lane's mode, kept
+        pg = fixed.plants.scan_matrices(fixed.lanes, fixed.patterns)
+    else:
+        pg = np.empty((len(rows), 5, 9))
+        if whole.any():
+            pg[whole] = fixed.plants.scan_matrices(fixed.lanes[whole], fixed.patterns[whole])
+        rest = np.flatnonzero(~whole)
+        pg[rest] = exact_matrices(fixed.plants, fixed.lanes[rest], fixed.patterns[rest],
+                                  dt[rest])[0]
+    z = fixed.z.copy()  # the lanes still open, in order
     first = np.zeros(len(rows), dtype=int)
+    open_ = np.arange(len(rows))
     for k in range(1, core._SCAN_POINTS + 1):
-        open_ = np.flatnonzero(first == 0)
-        if not open_.size:
-            break
-        z[open_, :5] = np.matmul(pg[open_], z[open_][:, :, None])[:, :, 0]
-        hit = group.crossed(rows[open_], z[open_, :5])
-        first[open_[hit]] = k
+        x = np.matmul(pg, z[:, :, None])[:, :, 0]
+        z[:, :5] = x
+        hit = fixed.crossed(open_, x)
+        if hit.any():
+            first[open_[hit]] = k
+            keep = ~hit
+            open_, z, pg = open_[keep], z[keep], pg[keep]
+            if not open_.size:
+                break
     out = np.full(len(rows), np.nan)
+    x = np.empty((len(rows), 5))
     found = np.flatnonzero(first > 0)
     if found.size:
         k = first[found]
-        out[found] = _bisect(group, rows[found], (k - 1) * dt[found], k * dt[found])
-    return out
+        out[found], x[found] = _bisect(fixed, found, (k - 1) * dt[found], k * dt[found])
+    return out, x
 
 
-def _bisect(group: _Lanes, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
     """:meth:`_bisect` for each lane's bracket: Illinois on the smallest guard, the estimate
     kept half the tolerance inside the bracket, the same iterations and arithmetic, until
-    each bracket is below ``_ROOT_TOL``."""
-    lo, hi = lo.copy(), hi.copy()
-    z = group.z[rows]
-    x_lo = z[:, :5].copy()
+    each bracket is below ``_ROOT_TOL``; the crossed ends and the states there.
+
+    ``rows`` index the lanes of ``fixed``.  The brackets still open are kept together, in
+    order (a lane's values do not depend on which others are open).
+    """
+    count = len(rows)
+    x_lo = fixed.z[rows, :5]
     later = np.flatnonzero(lo > 0.0)
     if later.size:
-        x_lo[later] = group.propagate(rows[later], lo[later], z[later])
-    g_lo = group.guard_floor(rows, x_lo, z)
-    g_hi = group.guard_floor(rows, group.propagate(rows, hi, z), z)
-    side = np.zeros(len(rows), dtype=int)
-    active = np.arange(len(rows))
+        x_lo[later] = fixed.propagate(rows[later], lo[later])
+    g_lo = fixed.guards(rows, x_lo)[1]
+    x_hi = fixed.propagate(rows, hi)
+    g_hi = fixed.guards(rows, x_hi)[1]
+    ends, states = np.empty(count), np.empty((count, 5))
+    side = np.zeros(count)
+    open_ = np.arange(count)
     margin = 0.5 * core._ROOT_TOL
     for _ in range(core._BISECTIONS):
-        width = hi[active] - lo[active]
-        keep = ~(width <= core._ROOT_TOL)
-        if not keep.all():
-            active, width = active[keep], width[keep]
-        if not active.size:
-            break
-        a_lo, a_hi, ga, gb = lo[active], hi[active], g_lo[active], g_hi[active]
+        width = hi - lo
+        closed = width <= core._ROOT_TOL
+        if closed.any():
+            ends[open_[closed]], states[open_[closed]] = hi[closed], x_hi[closed]
+            keep = ~closed
+            open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width = (
+                a[keep] for a in (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width))
+            if not open_.size:
+                return ends, states
         with np.errstate(divide="ignore", invalid="ignore"):
-            secant = a_hi - gb * width / (gb - ga)
-        c = np.where(gb != ga, secant, a_lo + 0.5 * width)
-        c = np.where((a_lo < c) & (c < a_hi), c, a_lo + 0.5 * width)
-        low, high = a_lo + margin, a_hi - margin  # the midpoint lies between them
+            secant = hi - g_hi * width / (g_hi - g_lo)
+        middle = lo + 0.5 * width
+        c = np.where(g_hi != g_lo, secant, middle)
+        c = np.where((lo < c) & (c < hi), c, middle)
+        low, high = lo + margin, hi - margin  # the midpoint lies between them
         c = np.where(c < low, low, c)
         c = np.where(c > high, high, c)
-        za = z[active]
-        x = group.propagate(rows[active], c, za)
-        crossed, g = group.guards(rows[active], x, za)
-        up, down = active[crossed], active[~crossed]
-        hi[up], g_hi[up] = c[crossed], g[crossed]
-        g_lo[up[side[up] == -1]] *= 0.5
-        side[up] = -1
-        lo[down], g_lo[down] = c[~crossed], g[~crossed]
-        g_hi[down[side[down] == 1]] *= 0.5
-        side[down] = 1
-    return hi
+        x = fixed.propagate(rows, c)
+        crossed, g = fixed.guards(rows, x)
+        # a crossed estimate is the new hi (lo's guard halved if lo stayed twice), any
+        # other the new lo (likewise hi's)
+        g_lo = np.where(crossed, np.where(side == -1.0, g_lo * 0.5, g_lo), g)
+        g_hi = np.where(crossed, g, np.where(side == 1.0, g_hi * 0.5, g_hi))
+        hi = np.where(crossed, c, hi)
+        lo = np.where(crossed, lo, c)
+        x_hi = np.where(crossed[:, None], x, x_hi)
+        side = np.where(crossed, -1.0, 1.0)
+    ends[open_], states[open_] = hi, x_hi
+    return ends, states
 
 
 def _snap_stopped_joints(group: _Lanes, rows: np.ndarray) -> None:

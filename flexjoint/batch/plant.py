@@ -36,7 +36,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flexjoint.batch.events import step_with_events
+from flexjoint.batch.events import balance_spreads, exact_matrices, step_matrices, step_with_events
 from flexjoint.fmu.plant import core
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 
@@ -117,6 +117,9 @@ class PlantLanes:
                     keep[core._THETA[j]] = keep[core._OMEGA[j]] = False
             self.mode_ab[:, pattern] = np.where(keep[None, :, None], ab, 0.0)
         self._spread = np.full((n, 4), -1, dtype=np.int8)  # the core balances it: 1, 0
+        self._steps = np.empty((n, 4, 23, 9))  # each lane's step matrix of each pattern
+        self._scans = np.empty((n, 4, 5, 9))  # and its scan matrix over h / _SCAN_POINTS
+        self._known = np.zeros((2, n, 4), dtype=bool)  # which of the two are worked out
         self._z = np.zeros((n, 9, 1))
         self._rows = np.empty((n, 23, 1))
         self.reset()
@@ -200,16 +203,47 @@ class PlantLanes:
     def spreads(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
         """Whether the core balances each lane's stuck pattern whatever the step (its
         balancing spreads the states beyond ``PLAIN_SPREAD``): its integrator's
-        ``_scaling``, asked once per lane and pattern."""
+        ``_scaling``, worked out once per lane and pattern, for all lanes at once
+        (:func:`~flexjoint.batch.events.balance_spreads`)."""
         known = self._spread[lanes, patterns]
-        for k in np.flatnonzero(known < 0).tolist():
-            lane, pattern = int(lanes[k]), int(patterns[k])
-            augmented = np.zeros((9, 9))
-            augmented[:5, :] = self.mode_ab[lane, pattern]
-            balanced = self.integrators[lane]._scaling(bool(pattern & 1), bool(pattern & 2),
-                                                       augmented)[1]
-            self._spread[lane, pattern] = known[k] = int(balanced)
+        unknown = np.flatnonzero(known < 0)
+        if unknown.size:
+            lanes, patterns = lanes[unknown], patterns[unknown]
+            augmented = np.zeros((len(unknown), 9, 9))
+            augmented[:, :5, :] = self.mode_ab[lanes, patterns]
+            spread = balance_spreads(augmented).astype(np.int8)
+            self._spread[lanes, patterns] = known[unknown] = spread
         return known > 0
+
+    def step_matrices(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
+        """Each lane's step matrix over ``h`` in its stuck pattern (L, 23, 9): its
+        integrator's ``_step_matrix(h)``, worked out once per lane and pattern, for all
+        lanes at once (:func:`~flexjoint.batch.events.step_matrices`)."""
+        return self._kept(0, lanes, patterns, self.h)
+
+    def scan_matrices(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
+        """Each lane's scan matrix over ``h / _SCAN_POINTS`` in its stuck pattern (L, 5, 9):
+        the core's ``_exact_matrices`` over the scan's interval (its ``_scan_cache``),
+        worked out once per lane and pattern, for all lanes at once."""
+        return self._kept(1, lanes, patterns, self.h / core._SCAN_POINTS)
+
+    def _kept(self, kind: int, lanes: np.ndarray, patterns: np.ndarray, t: float
+              ) -> np.ndarray:
+        """The step (``kind`` 0) or scan (1) matrices of ``lanes`` in ``patterns``, those
+        not yet kept worked out over ``t``."""
+        store = self._scans if kind else self._steps
+        missing = np.flatnonzero(~self._known[kind, lanes, patterns])
+        if missing.size:
+            new_lanes, new_patterns = lanes[missing], patterns[missing]
+            times = np.full(len(missing), t)
+            if kind:
+                store[new_lanes, new_patterns] = exact_matrices(self, new_lanes, new_patterns,
+                                                                times)[0]
+            else:
+                store[new_lanes, new_patterns] = step_matrices(self, new_lanes, new_patterns,
+                                                               times)
+            self._known[kind, new_lanes, new_patterns] = True
+        return store[lanes, patterns]
 
     def _modes(self, omega: np.ndarray) -> np.ndarray:
         """Each joint's friction mode (N, 2), the inputs of the step in
@@ -227,10 +261,9 @@ class PlantLanes:
             modes = np.where(self.free, 1.0, modes)
         stuck = modes == 0.0
         pattern = stuck[:, 0] + 2 * stuck[:, 1]
-        for lane in np.flatnonzero(pattern != self.pattern).tolist():
-            integrator = self.integrators[lane]
-            integrator.modes = [0 if s else 1 for s in stuck[lane].tolist()]
-            self.q[lane] = integrator._step_matrix(self.h, cache=True)
+        changed = np.flatnonzero(pattern != self.pattern)
+        if changed.size:
+            self.q[changed] = self.step_matrices(changed, pattern[changed])
         self.pattern = pattern
         self.sliding = self.all_frictional and not pattern.any()
         return modes
