@@ -34,6 +34,10 @@ _CONSEQUENTS = np.ascontiguousarray(
     np.array(fuzzy._CELLS, dtype=float).reshape(49, 3, 4).transpose(2, 1, 0))
 
 
+_END_SHIFTS = np.array([[3.0], [-3.0]])  # the centres of NB and PB, negated
+_SET_SHIFTS = np.array([[-9.0], [3.0], [4.0], [9.0]])  # NB (clipped to 0), the triangles, PB (6)
+
+
 def _columns(params: Sequence[Mapping[str, float]], name: str) -> np.ndarray:
     return np.array([float(p[name]) for p in params])
 
@@ -69,19 +73,16 @@ def _infer(inputs: np.ndarray) -> np.ndarray:
     k = np.floor(v)
     mu = np.empty((2, 4, n))
     ends = mu[:, 0::3]
-    np.add(v, 3.0, out=ends[:, 0])
-    np.subtract(v, 3.0, out=ends[:, 1])
+    np.add(v[:, None, :], _END_SHIFTS, out=ends)  # v + 3 and v - 3 (v + -3, the same bits)
     np.exp((-ends) * ends * _GAUSS_K, out=ends)  # -(v + 3) * (v + 3) * K, as the core
     np.subtract(1.0, v - k, out=mu[:, 1])
     mu[:, 1][np.abs(k) > 2.0] = 0.0  # no triangle centred at k outside -2..2
     np.subtract(1.0, (k + 1.0) - v, out=mu[:, 2])
     mu[:, 2][k > 1.0] = 0.0  # nor at k + 1
-    # the consequent table's column of each deviation set: (floor(rate) + 3) * 7 + set
-    column = np.empty((4, n))
-    column[0] = 0.0
-    np.clip(k[0] + 3.0, 0.0, 6.0, out=column[1])
-    np.clip(k[0] + 4.0, 0.0, 6.0, out=column[2])
-    column[3] = 6.0
+    # the consequent table's column of each deviation set: (floor(rate) + 3) * 7 + set, the
+    # sets NB, floor(x) + 3 and floor(x) + 4 (each within 0..6), PB (small whole numbers)
+    column = np.add(k[0], _SET_SHIFTS)
+    np.clip(column, 0.0, 6.0, out=column)
     column += (k[1] + 3.0) * 7.0
     consequents = np.take(_CONSEQUENTS, column.astype(np.intp), axis=-1)  # (b, q, a, N)
     weights = np.minimum(mu[0][:, None, :], mu[1][None, :, :])  # (a, b, N): min(mu_x, mu_y)
@@ -199,14 +200,14 @@ class FuzzyPidLanes(PidLanes):
         super().__init__(params, h)
         self.q_e = _columns(params, "q_e")
         self.q_de = _columns(params, "q_de")
+        self.minus_q_e, self.minus_q_de = -self.q_e, -self.q_de
         self.scales = np.stack([_columns(params, name) for name in ("s_Kp", "s_Ki", "s_Kd")])
 
     def _schedule(self, e: np.ndarray, de: np.ndarray) -> np.ndarray:
         """:meth:`FuzzyPidLaw.gains` on ``(-e, -de)``: ``K = max(0, K0 + s_K * y_K)``."""
         inputs = np.empty((2, self.n))
-        np.multiply(self.q_e, e, out=inputs[0])
-        np.multiply(self.q_de, de, out=inputs[1])
-        np.negative(inputs, out=inputs)  # q_e * d with d = -e: the same bits as -(q_e * e)
+        np.multiply(self.minus_q_e, e, out=inputs[0])  # q_e * d with d = -e: the same bits
+        np.multiply(self.minus_q_de, de, out=inputs[1])  # as -(q_e * e) and (-q_e) * e
         self.increments = self.scales * _infer(inputs)
         gains = self.gains0 + self.increments
         return np.where(gains > 0.0, gains, 0.0)

@@ -132,6 +132,7 @@ class PlantLanes:
         self.z = self._z[:, :, 0]
         self.pattern = np.full(self.n, -1)
         self.sliding = False  # every joint of every lane slides (pattern 0 everywhere)
+        self._steady = False  # and slid over the whole last step, no guard near
         self.discarded: dict[int, str] = {}
         self.event_steps = [0, 0]  # lane-steps with events taken together, and one by one
 
@@ -155,14 +156,18 @@ class PlantLanes:
         z = self.z
         z[:, 5] = e_a
         z[:, 6] = tau_d2
-        omega = z[:, _SLIDING["end"]]  # omega1, omega2 (a view)
-        if self.sliding and (omega != 0.0).all():
-            modes = np.where(omega > 0.0, 1.0, -1.0)
+        if self._steady:  # every joint slid over the last step, no guard near: its modes
+            modes = self._last_modes  # (and their friction in z) hold
         else:
-            modes = self._modes(omega)
-        np.multiply(self.minus_friction, modes, out=z[:, 7:9])
+            omega = z[:, _SLIDING["end"]]  # omega1, omega2 (a view)
+            if self.sliding and (omega != 0.0).all():
+                modes = np.where(omega > 0.0, 1.0, -1.0)
+            else:
+                modes = self._modes(omega)
+            np.multiply(self.minus_friction, modes, out=z[:, 7:9])
         rows = np.matmul(self.q, self._z, out=self._rows)[:, :, 0]
-        search = needs_search(rows, modes, self.friction, self.frictional, self.h)
+        search = needs_search(rows, modes, self.friction, self.frictional, self.h,
+                              self.sliding)
         alone = ~finite_sum(rows[:, :5])
         if self.any_alone:
             alone |= self.alone
@@ -175,6 +180,9 @@ class PlantLanes:
         if grouped is not None and len(grouped) < GROUP_MIN:  # cheaper one by one
             lanes += grouped.tolist()
             grouped = None
+        # a sliding joint whose guard stays away from zero keeps its sign: the next step's
+        # modes are these (the core decides them anew from the speeds, with this result)
+        self._steady, self._last_modes = self.sliding and grouped is None and not lanes, modes
         if grouped is not None:
             ends, refused = step_with_events(self, grouped, z[grouped], modes[grouped],
                                              rows[grouped], self.h)
@@ -270,7 +278,8 @@ class PlantLanes:
 
 
 def needs_search(rows: np.ndarray, modes: np.ndarray, friction: np.ndarray,
-                 frictional: np.ndarray, t: float | np.ndarray) -> np.ndarray:
+                 frictional: np.ndarray, t: float | np.ndarray, sliding: bool = False
+                 ) -> np.ndarray:
     """The lanes for which :meth:`PlantIntegrator._needs_event_search` holds, with its
     comparisons: a sliding joint's ``g1 = m omega(t) <= 0`` or a stuck one's ``f - |torque|
     < 0`` at either end, or the smaller guard below its larger slope times ``t``.
@@ -283,13 +292,16 @@ def needs_search(rows: np.ndarray, modes: np.ndarray, friction: np.ndarray,
         Each joint's mode (+-1 sliding, 0 stuck), friction torque and whether it has any.
     t : float or ndarray (L, 1)
         The time the rows reach.
+    sliding : bool
+        True: every joint has friction and slides (the tests for a stuck or frictionless
+        one are left out).
 
     Returns
     -------
     ndarray of bool (L,)
     """
-    stuck = modes == 0.0
-    if not stuck.any():
+    stuck = None if sliding else modes == 0.0
+    if stuck is None or not stuck.any():
         g0, g1 = modes * rows[:, _SLIDING["start"]], modes * rows[:, _SLIDING["end"]]
         a, b = rows[:, _SLIDING["slope_start"]], rows[:, _SLIDING["slope_end"]]
         crossed = g1 <= 0.0
@@ -302,13 +314,23 @@ def needs_search(rows: np.ndarray, modes: np.ndarray, friction: np.ndarray,
         b = np.where(stuck, rows[:, _STUCK["slope_end"]], rows[:, _SLIDING["slope_end"]])
         crossed = np.where(stuck, (g1 < 0.0) | (g0 < 0.0), g1 <= 0.0)
     slope = np.maximum(np.abs(a), np.abs(b))
-    near = (crossed | (np.minimum(g0, g1) < slope * t)) & frictional
+    slope *= t
+    near = np.minimum(g0, g1) < slope
+    near |= crossed
+    if not sliding:
+        near &= frictional
     return near[:, 0] | near[:, 1]
+
+
+_SAFE = 1e300
+"""Below this magnitude five finite values add up to a finite sum."""
 
 
 def finite_sum(x: np.ndarray) -> np.ndarray:
     """Whether ``x[:, 0] + x[:, 1] + ...`` (added left to right, as the core's finiteness
-    check adds the state) is finite, for each row."""
+    check adds the state) is finite, for each row of (L, at most 5)."""
+    if np.max(np.abs(x), initial=0.0) < _SAFE:  # no NaN, no infinity, no overflow
+        return np.ones(len(x), dtype=bool)
     total = x[:, 0].copy()
     for column in range(1, x.shape[1]):
         total += x[:, column]
