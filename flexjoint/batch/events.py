@@ -41,6 +41,8 @@ __all__ = ["balance_spreads", "exact_matrices", "expm_lanes", "step_matrices",
 _OMEGA = list(core._OMEGA)
 _EYE4 = np.eye(4)
 _OMEGA_ROWS = np.eye(9)[_OMEGA]
+_B1_IDENT = expm._B13[1] * np.eye(9)  # b1 I and b0 I of the Pade approximant (9 x 9)
+_B0_IDENT = expm._B13[0] * np.eye(9)
 
 
 def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
@@ -107,16 +109,33 @@ def _squarings(norms: np.ndarray) -> np.ndarray:
 
 
 def _pade13_parts(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``expm._pade13_parts`` of each matrix of a stack: the same products and sums."""
+    """``expm._pade13_parts`` of each matrix of a stack: the same products and sums, in the
+    same order, into fewer temporaries."""
     b = expm._B13
-    ident = np.eye(a.shape[-1])
-    a2 = a @ a
-    a4 = a2 @ a2
-    a6 = a4 @ a2
-    u = a @ (a6 @ (b[13] * a6 + b[11] * a4 + b[9] * a2)
-             + b[7] * a6 + b[5] * a4 + b[3] * a2 + b[1] * ident)
-    v = (a6 @ (b[12] * a6 + b[10] * a4 + b[8] * a2)
-         + b[6] * a6 + b[4] * a4 + b[2] * a2 + b[0] * ident)
+    n = a.shape[-1]
+    b1_ident, b0_ident = (_B1_IDENT, _B0_IDENT) if n == 9 else (b[1] * np.eye(n),
+                                                                b[0] * np.eye(n))
+    a2 = np.matmul(a, a)
+    a4 = np.matmul(a2, a2)
+    a6 = np.matmul(a4, a2)
+    term = np.empty_like(a)
+    inner = np.multiply(b[13], a6)  # b13 a6 + b11 a4 + b9 a2, left to right
+    inner += np.multiply(b[11], a4, out=term)
+    inner += np.multiply(b[9], a2, out=term)
+    odd = np.matmul(a6, inner)  # a6 (...) + b7 a6 + b5 a4 + b3 a2 + b1 I
+    odd += np.multiply(b[7], a6, out=term)
+    odd += np.multiply(b[5], a4, out=term)
+    odd += np.multiply(b[3], a2, out=term)
+    odd += b1_ident
+    u = np.matmul(a, odd)
+    np.multiply(b[12], a6, out=inner)  # b12 a6 + b10 a4 + b8 a2
+    inner += np.multiply(b[10], a4, out=term)
+    inner += np.multiply(b[8], a2, out=term)
+    v = np.matmul(a6, inner)  # a6 (...) + b6 a6 + b4 a4 + b2 a2 + b0 I
+    v += np.multiply(b[6], a6, out=term)
+    v += np.multiply(b[4], a4, out=term)
+    v += np.multiply(b[2], a2, out=term)
+    v += b0_ident
     return u, v
 
 
