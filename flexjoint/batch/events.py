@@ -222,7 +222,7 @@ def exact_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
     count = len(lanes)
     augmented = np.zeros((count, 9, 9))
     np.multiply(ab, t[:, None, None], out=augmented[:, :5, :])
-    norms = np.max(np.sum(np.abs(augmented), axis=1), axis=1)
+    norms = np.max(np.sum(np.abs(augmented[:, :5, :]), axis=1), axis=1)  # rows 5-8 are 0
     counts = _squarings(norms)
     balanced = (counts > expm.PLAIN_SQUARINGS) | spread
     if not balanced.any():
@@ -320,6 +320,7 @@ class _Fixed:
         self.sliding = self.modes != 0.0
         self.all_sliding = bool(self.sliding.all())
         self.frictional = group.frictional[rows]
+        self.all_frictional = bool(self.frictional.all())
         self.friction = group.friction[rows]
         self._ab: np.ndarray | None = None
         self._spread: np.ndarray | None = None
@@ -342,9 +343,7 @@ class _Fixed:
                ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_crossed` and :meth:`_guard_floor` (the smallest guard of the joints with
         friction) of the lanes ``sub`` at state ``x``."""
-        modes = self.modes[sub]
-        speed = modes * x[:, _OMEGA]
-        frictional = self.frictional[sub]
+        speed = self.modes[sub] * x[:, 1::2]  # m omega1, m omega2
         if self.all_sliding:
             crossed = speed <= 0.0
             values = speed
@@ -356,19 +355,23 @@ class _Fixed:
             sliding = self.sliding[sub]
             crossed = np.where(sliding, speed <= 0.0, torque > friction)
             values = np.where(sliding, speed, friction - torque)
-        values = np.where(frictional, values, np.inf)
-        return (crossed & frictional).any(axis=1), np.minimum(values[:, 0], values[:, 1])
+        if not self.all_frictional:
+            frictional = self.frictional[sub]
+            values = np.where(frictional, values, np.inf)
+            crossed &= frictional
+        return crossed.any(axis=1), np.minimum(values[:, 0], values[:, 1])
 
     def crossed(self, sub: np.ndarray | slice, x: np.ndarray) -> np.ndarray:
         """:meth:`_crossed` of the lanes ``sub`` at state ``x``: a sliding joint's speed
         reached or passed zero, a stuck one's torque exceeds its friction."""
-        modes = self.modes[sub]
-        out = modes * x[:, _OMEGA] <= 0.0
+        out = self.modes[sub] * x[:, 1::2] <= 0.0
         if not self.all_sliding:
             torque = np.matmul(self.tz_state[sub], x[:, :, None])[:, :, 0]
             torque += self.tz_inputs[sub]
             out = np.where(self.sliding[sub], out, np.abs(torque) > self.friction[sub])
-        return (out & self.frictional[sub]).any(axis=1)
+        if not self.all_frictional:
+            out &= self.frictional[sub]
+        return out.any(axis=1)
 
 
 def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes: np.ndarray,
@@ -515,14 +518,13 @@ def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
                 a[keep] for a in (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width))
             if not open_.size:
                 return ends, states
-        with np.errstate(divide="ignore", invalid="ignore"):
-            secant = hi - g_hi * width / (g_hi - g_lo)
-        middle = lo + 0.5 * width
-        c = np.where(g_hi != g_lo, secant, middle)
-        c = np.where((lo < c) & (c < hi), c, middle)
-        low, high = lo + margin, hi - margin  # the midpoint lies between them
-        c = np.where(c < low, low, c)
-        c = np.where(c > high, high, c)
+        with np.errstate(divide="ignore", invalid="ignore"):  # equal guards: inf or NaN,
+            secant = hi - g_hi * width / (g_hi - g_lo)  # outside the bracket, as the core
+        middle = lo + 0.5 * width  # takes the midpoint for either
+        c = np.where((lo < secant) & (secant < hi), secant, middle)
+        # kept within lo + margin, hi - margin (the midpoint lies between them; c is a
+        # number there, so maximum and minimum are the core's comparisons)
+        c = np.minimum(np.maximum(c, lo + margin), hi - margin)
         x = fixed.propagate(rows, c)
         crossed, g = fixed.guards(rows, x)
         # a crossed estimate is the new hi (lo's guard halved if lo stayed twice), any

@@ -116,7 +116,7 @@ class PlantLanes:
                 if pattern & (1 << j):
                     keep[core._THETA[j]] = keep[core._OMEGA[j]] = False
             self.mode_ab[:, pattern] = np.where(keep[None, :, None], ab, 0.0)
-        self._spread = np.full((n, 4), -1, dtype=np.int8)  # the core balances it: 1, 0
+        self._spread: np.ndarray | None = None  # (n, 4): whether the core balances it
         self._steps = np.empty((n, 4, 23, 9))  # each lane's step matrix of each pattern
         self._scans = np.empty((n, 4, 5, 9))  # and its scan matrix over h / _SCAN_POINTS
         self._known = np.zeros((2, n, 4), dtype=bool)  # which of the two are worked out
@@ -211,17 +211,13 @@ class PlantLanes:
     def spreads(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
         """Whether the core balances each lane's stuck pattern whatever the step (its
         balancing spreads the states beyond ``PLAIN_SPREAD``): its integrator's
-        ``_scaling``, worked out once per lane and pattern, for all lanes at once
+        ``_scaling``, worked out for every lane and pattern at once when first asked
         (:func:`~flexjoint.batch.events.balance_spreads`)."""
-        known = self._spread[lanes, patterns]
-        unknown = np.flatnonzero(known < 0)
-        if unknown.size:
-            lanes, patterns = lanes[unknown], patterns[unknown]
-            augmented = np.zeros((len(unknown), 9, 9))
-            augmented[:, :5, :] = self.mode_ab[lanes, patterns]
-            spread = balance_spreads(augmented).astype(np.int8)
-            self._spread[lanes, patterns] = known[unknown] = spread
-        return known > 0
+        if self._spread is None:
+            augmented = np.zeros((self.n * 4, 9, 9))
+            augmented[:, :5, :] = self.mode_ab.reshape(self.n * 4, 5, 9)
+            self._spread = balance_spreads(augmented).reshape(self.n, 4)
+        return self._spread[lanes, patterns]
 
     def step_matrices(self, lanes: np.ndarray, patterns: np.ndarray) -> np.ndarray:
         """Each lane's step matrix over ``h`` in its stuck pattern (L, 23, 9): its
