@@ -318,15 +318,9 @@ def needs_search(rows: np.ndarray, modes: np.ndarray, friction: np.ndarray,
     return near[:, 0] | near[:, 1]
 
 
-_SAFE = 1e300
-"""Below this magnitude five finite values add up to a finite sum."""
-
-
 def finite_sum(x: np.ndarray) -> np.ndarray:
     """Whether ``x[:, 0] + x[:, 1] + ...`` (added left to right, as the core's finiteness
-    check adds the state) is finite, for each row of (L, at most 5)."""
-    if np.max(np.abs(x), initial=0.0) < _SAFE:  # no NaN, no infinity, no overflow
-        return np.ones(len(x), dtype=bool)
+    check adds the state) is finite, for each row."""
     total = x[:, 0].copy()
     for column in range(1, x.shape[1]):
         total += x[:, column]
