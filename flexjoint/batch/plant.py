@@ -11,10 +11,14 @@ numbers:
 
 * the modes are decided for all lanes as the core decides them (a moving joint slides its
   way; a joint at rest sticks unless the torque on it, the core's torque rows applied to
-  ``z``, exceeds its friction);
-* each lane's matrix is the core's (:meth:`PlantIntegrator._step_matrix`, from its cache),
-  and one stacked matrix product applies every lane's to its ``z``: numpy hands each lane to
-  the same BLAS routine, with the same shapes, as the core's ``dot``, so each lane's rows are
+  ``z``, exceeds its friction); after a step in which every joint slid and no guard came
+  near, each keeps its sign, so the modes (and the friction in ``z``) are those of the step
+  before;
+* each lane's matrix is the core's (:meth:`PlantIntegrator._step_matrix` over ``h``, worked
+  out by :func:`flexjoint.batch.events.step_matrices` with the core's operations, once per
+  lane and stuck pattern, for all the lanes that need it at once, and kept), and one
+  stacked matrix product applies every lane's to its ``z``: numpy hands each lane to the
+  same BLAS routine, with the same shapes, as the core's ``dot``, so each lane's rows are
   the core's to the bit;
 * the core's test (:meth:`PlantIntegrator._needs_event_search`, a guard crossed or within
   reach) is made for all lanes at once, with the same comparisons;
@@ -253,7 +257,8 @@ class PlantLanes:
         """Each joint's friction mode (N, 2), the inputs of the step in
         ``z``: the core's ``_resolve_modes`` (a moving joint slides its way, a joint at rest
         sticks unless the torque on it exceeds its friction; one without friction slides,
-        mode 1).  A lane whose stuck pattern changed gets the core's matrix of the new one."""
+        mode 1).  A lane whose stuck pattern changed gets the core's matrix of the new one
+        (:meth:`step_matrices`)."""
         moving = omega != 0.0
         modes = np.where(omega > 0.0, 1.0, -1.0)
         if not moving.all():
