@@ -12,11 +12,14 @@ Prints, measured in the same run:
   ``--fmu-samples`` samples (its time per sample does not depend on their number), the batch
   engine on ``--samples`` (default 1,000), in CPU seconds (``time.process_time``: a shared
   machine's load changes the wall time of each by a factor of several, not its CPU time)
-  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50);
+  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50).  The
+  batch engine runs ``--chunk`` samples per batch, by default what ``flexjoint sweep
+  --workers 1`` runs (the samples, at most ``DEFAULT_CHUNK``);
 * the wall time of a sweep of Fig. 9a over 10,000 plants on the batch engine with the
   default pool (one worker per core; target under 5 minutes on 2 cores).
 
-Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]``.
+Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]
+[--chunk N]``.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from flexjoint.cosim.noise import white_noise
 from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.process_exit import run_then_exit
 from flexjoint.scenarios.runner import prepare
-from flexjoint.studies.batch_runs import exact_start_values
+from flexjoint.studies.batch_runs import DEFAULT_CHUNK, exact_start_values
 from flexjoint.studies.executors import LocalPool, run_in_process
 from flexjoint.studies.sweep import make_plan, nominal_value, sample_table
 from flexjoint.studies.tuning import simulate_loop
@@ -98,8 +101,10 @@ def lane_errors() -> dict[tuple[str, str], list[float]]:
     return out
 
 
-def plan_for(name: str, samples: int, engine: str, chunk: int = 500):
-    """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``."""
+def plan_for(name: str, samples: int, engine: str, chunk: int | None = None):
+    """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``, the batch
+    engine's samples ``chunk`` per batch (default: as the sweep shares them out, at most
+    ``DEFAULT_CHUNK``)."""
     [(scenario, infos)] = prepare([ROOT / "scenarios" / SCENARIOS[name]], FMU_DIR)
     variations = [parse_vary("plant.K=0.7:1.3"), parse_vary("plant.J2=0.7:1.3")]
     nominals = [nominal_value(scenario, infos, v.name) for v in variations]
@@ -107,7 +112,7 @@ def plan_for(name: str, samples: int, engine: str, chunk: int = 500):
     if engine == "batch":
         infos = exact_start_values(infos)
     return make_plan(scenario, infos, [v.name for v in variations], values, engine=engine,
-                     chunk=chunk)
+                     chunk=chunk or min(DEFAULT_CHUNK, samples))
 
 
 def rate(plan, workers: int) -> tuple[float, float]:
@@ -135,7 +140,11 @@ def main() -> None:
                         help="samples of the FMU engine's sweeps (default 40)")
     parser.add_argument("--study", type=int, default=10000,
                         help="plants of the Fig. 9a study (default 10000; 0: skip it)")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help="batch engine: samples per batch (default: as flexjoint sweep "
+                             f"shares them out, at most {DEFAULT_CHUNK})")
     args = parser.parse_args()
+    chunk = args.chunk or min(DEFAULT_CHUNK, args.samples)
     errors = lane_errors()
     print("largest speed difference between each lane and the scalar loop (rad/s):")
     print(f"{'lane':30s} " + " ".join(f"{c[:5]}-{r:5s}" for c, r in errors))
@@ -145,13 +154,15 @@ def main() -> None:
     print(f"worst {worst:.1e} rad/s (target <= 1e-9)\n")
     for name in SCENARIOS:
         fmu_rate, fmu_cpu, fmu_wall = cpu_rate(plan_for(name, args.fmu_samples, "fmu"))
-        batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch"))
+        batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch",
+                                                              chunk))
         print(f"{name}, one worker each: FMU engine {fmu_rate:6.2f} samples per CPU second "
               f"({args.fmu_samples} in {fmu_cpu:.1f} s CPU, {fmu_wall:.1f} s wall), batch "
               f"engine {batch_rate:6.1f} ({args.samples} in {batch_cpu:.1f} s CPU, "
-              f"{batch_wall:.1f} s wall): ratio {batch_rate / fmu_rate:5.1f} (target >= 50)")
+              f"{batch_wall:.1f} s wall, {chunk} per batch): ratio "
+              f"{batch_rate / fmu_rate:5.1f} (target >= 50)")
     if args.study:
-        plan = plan_for("fig9a", args.study, "batch")
+        plan = plan_for("fig9a", args.study, "batch", args.chunk)
         _, seconds = rate(plan, 0)
         print(f"\nfig9a over {args.study} plants, batch engine, one worker per core: "
               f"{seconds:.0f} s (target < 300 s)")
