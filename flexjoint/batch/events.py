@@ -13,9 +13,11 @@ lane's result is the core's to the bit (``tests/test_batch.py`` holds the two eq
 
 What the core caches, the batch keeps per lane and stuck pattern
 (:class:`~flexjoint.batch.plant.PlantLanes`): the step matrix over ``h``
-(:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS`` and whether the mode's
-balancing spreads the states (:func:`balance_spreads`), each computed once, for all the
-lanes that need it at once, with the core's operations.  The state at the located event is
+(:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS``, the matrices over the
+scan's points ``k h / _SCAN_POINTS`` (the ends of the bracket the root finding starts from
+after the scan of a whole step) and whether the mode's balancing spreads the states
+(:func:`balance_spreads`), each computed once, for all the lanes that need it at once, with
+the core's operations.  The state at the located event is
 the one the root finding computed at the crossed end of its bracket (the core computes the
 same product once more).
 
@@ -29,20 +31,36 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.linalg import _umath_linalg
+from numpy.linalg._linalg import _raise_linalgerror_singular
 
 from flexjoint.fmu.plant import core, expm
 
 if TYPE_CHECKING:
     from flexjoint.batch.plant import PlantLanes
 
-__all__ = ["balance_spreads", "exact_matrices", "expm_lanes", "step_matrices",
-           "step_with_events"]
+__all__ = ["balance_spreads", "exact_matrices", "expm_lanes", "step_and_scan_matrices",
+           "step_matrices", "step_with_events"]
 
 _OMEGA = list(core._OMEGA)
 _EYE4 = np.eye(4)
 _OMEGA_ROWS = np.eye(9)[_OMEGA]
-_B1_IDENT = expm._B13[1] * np.eye(9)  # b1 I and b0 I of the Pade approximant (9 x 9)
-_B0_IDENT = expm._B13[0] * np.eye(9)
+# the coefficients of the Pade approximant's four sums of a6, a4, a2 (the inner sums of U
+# and V, then their outer ones), and b1 I, b0 I (9 x 9)
+_COEFFICIENTS = np.array([[expm._B13[k] for k in row] for row in
+                          ((13, 11, 9), (12, 10, 8), (7, 5, 3), (6, 4, 2))])[:, :, None, None, None]
+_IDENTS = np.array([expm._B13[1] * np.eye(9), expm._B13[0] * np.eye(9)])[:, None]
+_FEW_BRACKETS = 6  # up to this many brackets, the root finding's updates are plain floats
+_FEW = 16  # up to this many norms, the squarings are the core's own function's, one by one
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`numpy.linalg.solve` of stacks of square systems (L, n, n) of floats: its
+    gufunc, called as ``solve`` calls it (the same LAPACK routine), without the checks of
+    the arguments' types."""
+    with np.errstate(call=_raise_linalgerror_singular, invalid="call", over="ignore",
+                     divide="ignore", under="ignore"):
+        return _umath_linalg.solve(a, b, signature="dd->d")
 
 
 def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
@@ -70,33 +88,31 @@ def expm_lanes(matrices: np.ndarray, counts: np.ndarray | None = None) -> np.nda
 def _expm_plain(matrices: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """The core's plain ``expm`` of each matrix of a stack (L, n, n), ``counts`` (each at
     most ``PLAIN_SQUARINGS``) its squarings: scaled by ``2**-count``, the Pade approximant,
-    squared ``count`` times."""
-    most = int(counts.max(initial=0))
+    squared ``count`` times (those with more squarings than the fewest, together)."""
+    levels = counts.tolist()
+    most = max(levels, default=0)
     if most:
         matrices = matrices / (2.0 ** counts)[:, None, None]
     u, v = _pade13_parts(matrices)
-    square = np.linalg.solve(v - u, v + u)
+    square = _solve(v - u, v + u)
     if not most:  # the common case inside a step: no scaling, no squaring
         return square
-    fewest = int(counts.min())
+    fewest = min(levels)
     for _ in range(fewest):
         square = np.matmul(square, square)
-    if fewest < most:  # the lanes by their squarings, most first: those left, a prefix
-        order = np.argsort(-counts, kind="stable")
-        square = square[order]
-        left = np.cumsum(np.bincount(counts, minlength=most + 1)[::-1])[::-1]
-        for k in range(fewest, most):
-            part = square[:left[k + 1]]
-            square[:left[k + 1]] = np.matmul(part, part)
-        result = np.empty_like(square)
-        result[order] = square
-        return result
+    for k in range(fewest, most):
+        more = np.flatnonzero(counts > k)
+        part = square[more]
+        square[more] = np.matmul(part, part)
     return square
 
 
 def _squarings(norms: np.ndarray) -> np.ndarray:
     """:func:`expm.squarings` of each norm (the core's own function where ``log2`` is within
-    rounding of a whole number, so that ``ceil`` cannot differ)."""
+    rounding of a whole number, so that ``ceil`` cannot differ; for a few norms, that
+    function for each)."""
+    if len(norms) <= _FEW:
+        return np.array([expm.squarings(norm) for norm in norms.tolist()], dtype=int)
     if not (norms > expm._THETA13).any():
         return np.zeros(len(norms), dtype=int)
     with np.errstate(divide="ignore"):
@@ -110,33 +126,23 @@ def _squarings(norms: np.ndarray) -> np.ndarray:
 
 def _pade13_parts(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``expm._pade13_parts`` of each matrix of a stack: the same products and sums, in the
-    same order, into fewer temporaries."""
-    b = expm._B13
+    same order, the sums of U's and V's alike taken together (one numpy call for both)."""
     n = a.shape[-1]
-    b1_ident, b0_ident = (_B1_IDENT, _B0_IDENT) if n == 9 else (b[1] * np.eye(n),
-                                                                b[0] * np.eye(n))
-    a2 = np.matmul(a, a)
-    a4 = np.matmul(a2, a2)
-    a6 = np.matmul(a4, a2)
-    term = np.empty_like(a)
-    inner = np.multiply(b[13], a6)  # b13 a6 + b11 a4 + b9 a2, left to right
-    inner += np.multiply(b[11], a4, out=term)
-    inner += np.multiply(b[9], a2, out=term)
-    odd = np.matmul(a6, inner)  # a6 (...) + b7 a6 + b5 a4 + b3 a2 + b1 I
-    odd += np.multiply(b[7], a6, out=term)
-    odd += np.multiply(b[5], a4, out=term)
-    odd += np.multiply(b[3], a2, out=term)
-    odd += b1_ident
-    u = np.matmul(a, odd)
-    np.multiply(b[12], a6, out=inner)  # b12 a6 + b10 a4 + b8 a2
-    inner += np.multiply(b[10], a4, out=term)
-    inner += np.multiply(b[8], a2, out=term)
-    v = np.matmul(a6, inner)  # a6 (...) + b6 a6 + b4 a4 + b2 a2 + b0 I
-    v += np.multiply(b[6], a6, out=term)
-    v += np.multiply(b[4], a4, out=term)
-    v += np.multiply(b[2], a2, out=term)
-    v += b0_ident
-    return u, v
+    idents = _IDENTS if n == 9 else np.array(
+        [expm._B13[1] * np.eye(n), expm._B13[0] * np.eye(n)])[:, None]
+    powers = np.empty((3, *a.shape))  # a6, a4, a2
+    a2 = np.matmul(a, a, out=powers[2])
+    a4 = np.matmul(a2, a2, out=powers[1])
+    a6 = np.matmul(a4, a2, out=powers[0])
+    terms = _COEFFICIENTS * powers  # (4, 3, L, n, n): b_k a6, b_k a4, b_k a2 of each sum
+    inner = np.add(terms[:2, 0], terms[:2, 1])  # b13 a6 + b11 a4 + b9 a2, left to right;
+    inner += terms[:2, 2]  # and b12 a6 + b10 a4 + b8 a2
+    both = np.matmul(a6, inner)  # a6 (...) + b7 a6 + b5 a4 + b3 a2 + b1 I: U's factor;
+    both += terms[2:, 0]  # a6 (...) + b6 a6 + b4 a4 + b2 a2 + b0 I: V
+    both += terms[2:, 1]
+    both += terms[2:, 2]
+    both += idents
+    return np.matmul(a, both[0]), both[1]
 
 
 def balance_spreads(augmented: np.ndarray) -> np.ndarray:
@@ -222,7 +228,8 @@ def exact_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
     count = len(lanes)
     augmented = np.zeros((count, 9, 9))
     np.multiply(ab, t[:, None, None], out=augmented[:, :5, :])
-    norms = np.max(np.sum(np.abs(augmented[:, :5, :]), axis=1), axis=1)  # rows 5-8 are 0
+    norms = np.maximum.reduce(np.add.reduce(np.abs(augmented[:, :5, :]), axis=1),
+                              axis=1)  # np.max(np.sum(...)): rows 5-8 are 0
     counts = _squarings(norms)
     balanced = (counts > expm.PLAIN_SQUARINGS) | spread
     if not balanced.any():
@@ -255,6 +262,24 @@ def step_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
     """:meth:`PlantIntegrator._step_matrix` of each lane's stuck pattern over its ``t``
     (L, 23, 9): the core's products of its exact matrices, stacked."""
     pg, ab = exact_matrices(plants, lanes, patterns, t)
+    return _step_rows(plants, lanes, pg, ab)
+
+
+def step_and_scan_matrices(plants: PlantLanes, lanes: np.ndarray, patterns: np.ndarray,
+                           t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step_matrices` over ``t`` and the scan's ``[Phi | Gamma]`` over
+    ``t / _SCAN_POINTS`` (the core's ``_first_event``), the exponentials of both together."""
+    count = len(lanes)
+    pg, ab = exact_matrices(plants, np.concatenate([lanes, lanes]),
+                            np.concatenate([patterns, patterns]),
+                            np.concatenate([t, t / core._SCAN_POINTS]))
+    return _step_rows(plants, lanes, pg[:count], ab[:count]), pg[count:]
+
+
+def _step_rows(plants: PlantLanes, lanes: np.ndarray, pg: np.ndarray, ab: np.ndarray
+               ) -> np.ndarray:
+    """The step matrices (L, 23, 9) of :meth:`PlantIntegrator._step_matrix` from each lane's
+    exact matrices ``[Phi | Gamma]`` and ``[A | B]``."""
     count = len(lanes)
     z_end = np.zeros((count, 9, 9))
     z_end[:, :5] = pg
@@ -300,9 +325,10 @@ class _Lanes:
         self.modes[rows] = np.where(self.frictional[rows], modes, 1.0)
         z[rows, 7:9] = self.plants.minus_friction[self.index[rows]] * self.modes[rows]
 
-    def step_matrix(self, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """:meth:`_step_matrix` (uncached) of each lane's mode over its ``t``: (L, 23, 9)."""
-        return step_matrices(self.plants, self.index[rows], self.patterns(rows), t)
+    def step_matrix(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_step_matrix` (uncached) of each lane's mode over its ``t``: (L, 23, 9),
+        and the scan's matrix over ``t / _SCAN_POINTS`` (L, 5, 9)."""
+        return step_and_scan_matrices(self.plants, self.index[rows], self.patterns(rows), t)
 
 
 class _Fixed:
@@ -329,15 +355,13 @@ class _Fixed:
             self.tz_state = tz[:, :, :5]
             self.tz_inputs = np.matmul(tz[:, :, 5:], self.z[:, 5:, None])[:, :, 0]
 
-    def propagate(self, sub: np.ndarray | slice, t: np.ndarray) -> np.ndarray:
-        """:meth:`_propagate`: the state (5,) of the lanes ``sub`` after their ``t`` from
-        their ``z``."""
+    def mode_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """The lanes' ``plants.mode_ab[lanes, patterns]`` and
+        ``plants.spreads(lanes, patterns)``, looked up when first asked."""
         if self._ab is None:
             self._ab = self.plants.mode_ab[self.lanes, self.patterns]
             self._spread = self.plants.spreads(self.lanes, self.patterns)
-        pg = exact_matrices(self.plants, self.lanes[sub], self.patterns[sub], t,
-                            self._ab[sub], self._spread[sub])[0]
-        return np.matmul(pg, self.z[sub][:, :, None])[:, :, 0]
+        return self._ab, self._spread
 
     def guards(self, sub: np.ndarray | slice, x: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -408,20 +432,22 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
     t_left = np.full(count, h)
     todo = np.arange(count)
     ends = rows
+    scans = None  # the scan matrices of the rest of the step, after an event
     refused: list[int] = []
     for iteration in range(core._MAX_EVENTS_PER_STEP):
         if iteration:
             group.resolve(todo, e_a, tau_d2)
-            ends = np.matmul(group.step_matrix(todo, t_left[todo]),
-                             group.z[todo][:, :, None])[:, :, 0]
+            q, scans = group.step_matrix(todo, t_left[todo])
+            ends = np.matmul(q, group.z[todo][:, :, None])[:, :, 0]
         search = needs_search(ends, group.modes[todo], group.friction[todo],
                               group.frictional[todo], t_left[todo][:, None])
         t_event = np.full(len(todo), np.nan)
         x_event = np.empty((len(todo), 5))
         if search.any():
             where = np.flatnonzero(search)
-            t_event[where], x_event[where] = _first_event(group, todo[where],
-                                                          t_left[todo[where]], h)
+            t_event[where], x_event[where] = _first_event(
+                group, todo[where], t_left[todo[where]], h,
+                None if scans is None else scans[where])
         no_event = np.isnan(t_event)
         if no_event.any():
             finished = todo[no_event]
@@ -448,74 +474,86 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
     return group.z, sorted(refused)
 
 
-def _first_event(group: _Lanes, rows: np.ndarray, t: np.ndarray, h: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _first_event(group: _Lanes, rows: np.ndarray, t: np.ndarray, h: float,
+                 scans: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:meth:`_first_event`: the time of each lane's first mode change within ``(0, t]``,
     NaN where there is none, and the state (5,) there (the product the core's
-    :meth:`_propagate` gives at that time; undefined where there is none)."""
+    :meth:`_propagate` gives at that time; undefined where there is none).  ``scans``, when
+    given, are the lanes' scan matrices over ``t / _SCAN_POINTS``.
+
+    The scan's points are the core's products, one after the other; whether a guard has
+    crossed is then asked at all of them at once (the first point that has one is the
+    core's, which stops there: the points after it change nothing).
+    """
     fixed = _Fixed(group, rows)
+    count = len(rows)
     dt = t / core._SCAN_POINTS
     whole = t == h
-    if whole.all():  # a whole step: the scan matrix over h / 8 of each lane's mode, kept
+    if scans is not None:
+        pg = scans
+    elif whole.all():  # a whole step: the scan matrix over h / 8 of each lane's mode, kept
         pg = fixed.plants.scan_matrices(fixed.lanes, fixed.patterns)
     else:
-        pg = np.empty((len(rows), 5, 9))
+        pg = np.empty((count, 5, 9))
         if whole.any():
             pg[whole] = fixed.plants.scan_matrices(fixed.lanes[whole], fixed.patterns[whole])
         rest = np.flatnonzero(~whole)
         pg[rest] = exact_matrices(fixed.plants, fixed.lanes[rest], fixed.patterns[rest],
                                   dt[rest])[0]
-    z = fixed.z.copy()  # the lanes still open, in order
-    first = np.zeros(len(rows), dtype=int)
-    open_ = np.arange(len(rows))
-    for k in range(1, core._SCAN_POINTS + 1):
+    z = fixed.z.copy()
+    points = np.empty((count, core._SCAN_POINTS, 5))
+    for k in range(core._SCAN_POINTS):
         x = np.matmul(pg, z[:, :, None])[:, :, 0]
         z[:, :5] = x
-        hit = fixed.crossed(open_, x)
-        if hit.any():
-            first[open_[hit]] = k
-            keep = ~hit
-            open_, z, pg = open_[keep], z[keep], pg[keep]
-            if not open_.size:
-                break
-    out = np.full(len(rows), np.nan)
-    x = np.empty((len(rows), 5))
-    found = np.flatnonzero(first > 0)
+        points[:, k] = x
+    with np.errstate(over="ignore", invalid="ignore"):  # points past a lane's end of range
+        hit = fixed.crossed(np.repeat(np.arange(count), core._SCAN_POINTS),
+                            points.reshape(-1, 5)).reshape(count, core._SCAN_POINTS)
+    out = np.full(count, np.nan)
+    x = np.empty((count, 5))
+    found = np.flatnonzero(hit.any(axis=1))
     if found.size:
-        k = first[found]
-        out[found], x[found] = _bisect(fixed, found, (k - 1) * dt[found], k * dt[found])
+        k = np.argmax(hit[found], axis=1) + 1
+        out[found], x[found] = _bisect(fixed, found, (k - 1) * dt[found], k * dt[found],
+                                       np.where(whole[found], k, 0))
     return out, x
 
 
-def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray]:
+def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:meth:`_bisect` for each lane's bracket: Illinois on the smallest guard, the estimate
     kept half the tolerance inside the bracket, the same iterations and arithmetic, until
     each bracket is below ``_ROOT_TOL``; the crossed ends and the states there.
 
-    ``rows`` index the lanes of ``fixed``.  The brackets still open are kept together, in
-    order (a lane's values do not depend on which others are open).
+    ``rows`` index the lanes of ``fixed``; a lane's ``point`` is ``k`` when its bracket is
+    the scan's ``[(k - 1) h / 8, k h / 8]`` over a whole step (the matrices over its ends
+    are kept, :meth:`~flexjoint.batch.plant.PlantLanes.point_matrices`), 0 otherwise.  The
+    brackets still open are kept together, in order (a lane's values do not depend on which
+    others are open).
     """
     count = len(rows)
-    x_lo = fixed.z[rows, :5]
-    later = np.flatnonzero(lo > 0.0)
-    if later.size:
-        x_lo[later] = fixed.propagate(rows[later], lo[later])
+    x_lo, x_hi = _bracket_states(fixed, rows, lo, hi, point)
     g_lo = fixed.guards(rows, x_lo)[1]
-    x_hi = fixed.propagate(rows, hi)
     g_hi = fixed.guards(rows, x_hi)[1]
+    if count <= _FEW_BRACKETS:
+        return _bisect_few(fixed, rows, lo.tolist(), hi.tolist(), g_lo.tolist(),
+                           g_hi.tolist(), x_hi)
     ends, states = np.empty(count), np.empty((count, 5))
     side = np.zeros(count)
     open_ = np.arange(count)
     margin = 0.5 * core._ROOT_TOL
+    lanes, patterns = fixed.lanes[rows], fixed.patterns[rows]
+    ab, spread = fixed.mode_matrices()
+    ab, spread, z = ab[rows], spread[rows], fixed.z[rows][:, :, None]
     for _ in range(core._BISECTIONS):
         width = hi - lo
         closed = width <= core._ROOT_TOL
         if closed.any():
             ends[open_[closed]], states[open_[closed]] = hi[closed], x_hi[closed]
             keep = ~closed
-            open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width = (
-                a[keep] for a in (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width))
+            (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width, lanes, patterns, ab, spread,
+             z) = (a[keep] for a in (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width,
+                                     lanes, patterns, ab, spread, z))
             if not open_.size:
                 return ends, states
         with np.errstate(divide="ignore", invalid="ignore"):  # equal guards: inf or NaN,
@@ -525,7 +563,8 @@ def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
         # kept within lo + margin, hi - margin (the midpoint lies between them; c is a
         # number there, so maximum and minimum are the core's comparisons)
         c = np.minimum(np.maximum(c, lo + margin), hi - margin)
-        x = fixed.propagate(rows, c)
+        pg = exact_matrices(fixed.plants, lanes, patterns, c, ab, spread)[0]
+        x = np.matmul(pg, z)[:, :, 0]  # the core's _propagate(c)
         crossed, g = fixed.guards(rows, x)
         # a crossed estimate is the new hi (lo's guard halved if lo stayed twice), any
         # other the new lo (likewise hi's)
@@ -537,6 +576,89 @@ def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
         side = np.where(crossed, -1.0, 1.0)
     ends[open_], states[open_] = hi, x_hi
     return ends, states
+
+
+def _bisect_few(fixed: _Fixed, rows: np.ndarray, lo: list[float], hi: list[float],
+                g_lo: list[float], g_hi: list[float], x_hi: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_bisect` of a few brackets, their ends and guard values as plain floats: each
+    lane's estimate and update are the core's own lines, the exponentials of the lanes
+    still open worked out together."""
+    count = len(rows)
+    ends, states = np.array(hi), x_hi.copy()
+    side = [0] * count
+    open_ = list(range(count))
+    margin = 0.5 * core._ROOT_TOL
+    ab, spread = fixed.mode_matrices()
+    z = fixed.z[rows][:, :, None]
+    lanes, patterns, ab, spread = (fixed.lanes[rows], fixed.patterns[rows], ab[rows],
+                                   spread[rows])
+    for _ in range(core._BISECTIONS):
+        still = [k for k in open_ if hi[k] - lo[k] > core._ROOT_TOL]
+        if len(still) < len(open_):
+            if not still:
+                break
+            where = [open_.index(k) for k in still]
+            rows, lanes, patterns, ab, spread, z = (a[where] for a in (rows, lanes, patterns,
+                                                                        ab, spread, z))
+            open_ = still
+        estimates = []
+        for k in open_:
+            low, high, width = lo[k], hi[k], hi[k] - lo[k]
+            c = (high - g_hi[k] * width / (g_hi[k] - g_lo[k]) if g_hi[k] != g_lo[k]
+                 else low + 0.5 * width)
+            if not low < c < high:
+                c = low + 0.5 * width
+            elif c < low + margin:
+                c = low + margin
+            elif c > high - margin:
+                c = high - margin
+            estimates.append(c)
+        pg = exact_matrices(fixed.plants, lanes, patterns, np.array(estimates), ab, spread)[0]
+        x = np.matmul(pg, z)[:, :, 0]  # the core's _propagate(c)
+        crossed, g = fixed.guards(rows, x)
+        for position, (k, c, hit, value) in enumerate(zip(open_, estimates, crossed.tolist(),
+                                                          g.tolist())):
+            if hit:
+                hi[k], g_hi[k] = c, value
+                states[k] = x[position]
+                if side[k] == -1:
+                    g_lo[k] *= 0.5
+                side[k] = -1
+            else:
+                lo[k], g_lo[k] = c, value
+                if side[k] == 1:
+                    g_hi[k] *= 0.5
+                side[k] = 1
+    ends[:] = hi
+    return ends, states
+
+
+def _bracket_states(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                    point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The states at the ends of each lane's bracket (the core's ``_propagate(lo)``, or its
+    ``z`` where ``lo`` is 0, and ``_propagate(hi)``): the matrices of the scan's points
+    kept, the others worked out together, and all the products at once."""
+    count = len(rows)
+    later = lo > 0.0
+    kept = point > 0
+    times = np.concatenate([lo[later], hi])  # lo where it is not 0, then hi
+    points = np.concatenate([point[later] - 1, point])
+    which = np.concatenate([rows[later], rows])
+    lanes, patterns = fixed.lanes[which], fixed.patterns[which]
+    pg = np.empty((len(times), 5, 9))
+    known = np.concatenate([kept[later], kept])
+    if known.any():
+        pg[known] = fixed.plants.point_matrices(lanes[known], patterns[known], points[known])
+    if not known.all():
+        ab, spread = fixed.mode_matrices()
+        new = ~known
+        pg[new] = exact_matrices(fixed.plants, lanes[new], patterns[new], times[new],
+                                 ab[which[new]], spread[which[new]])[0]
+    x = np.matmul(pg, fixed.z[which][:, :, None])[:, :, 0]
+    x_lo = fixed.z[rows, :5]
+    x_lo[later] = x[:int(later.sum())]
+    return x_lo, x[-count:]
 
 
 def _snap_stopped_joints(group: _Lanes, rows: np.ndarray) -> None:
