@@ -263,7 +263,7 @@ def test_hold_requirements_reads_the_metric_maxima_and_refuses_what_it_cannot_ho
     from flexjoint.scenarios.schema import load_scenario
     from flexjoint.studies.tuning_cases import tuning_cases
 
-    text = Path("scenarios/tune_nominal.toml").read_text()
+    text = Path("scenarios/tune_nominal.toml").read_text().split("[[requirements]]")[0]
     held = tmp_path / "held.toml"
     held.write_text(text + '\n[[requirements]]\nmetric = "overshoot_pct"\nmax = 1.0\n'
                     '\n[[requirements]]\nmetric = "settling_time_s"\nmax = 300.0\n'
