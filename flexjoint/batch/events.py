@@ -50,7 +50,7 @@ _OMEGA_ROWS = np.eye(9)[_OMEGA]
 _COEFFICIENTS = np.array([[expm._B13[k] for k in row] for row in
                           ((13, 11, 9), (12, 10, 8), (7, 5, 3), (6, 4, 2))])[:, :, None, None, None]
 _IDENTS = np.array([expm._B13[1] * np.eye(9), expm._B13[0] * np.eye(9)])[:, None]
-_FEW_BRACKETS = 6  # up to this many brackets, the root finding's updates are plain floats
+_FEW_BRACKETS = 40  # up to this many brackets, the root finding's updates are plain floats
 _FEW = 16  # up to this many norms, the squarings are the core's own function's, one by one
 
 
@@ -101,7 +101,7 @@ def _expm_plain(matrices: np.ndarray, counts: np.ndarray) -> np.ndarray:
     for _ in range(fewest):
         square = np.matmul(square, square)
     for k in range(fewest, most):
-        more = np.flatnonzero(counts > k)
+        more = np.nonzero(counts > k)[0]
         part = square[more]
         square[more] = np.matmul(part, part)
     return square
@@ -439,12 +439,15 @@ def step_with_events(plants: PlantLanes, lanes: np.ndarray, z: np.ndarray, modes
             group.resolve(todo, e_a, tau_d2)
             q, scans = group.step_matrix(todo, t_left[todo])
             ends = np.matmul(q, group.z[todo][:, :, None])[:, :, 0]
-        search = needs_search(ends, group.modes[todo], group.friction[todo],
-                              group.frictional[todo], t_left[todo][:, None])
+        if iteration:
+            search = needs_search(ends, group.modes[todo], group.friction[todo],
+                                  group.frictional[todo], t_left[todo][:, None])
+            where = np.flatnonzero(search) if search.any() else None
+        else:  # the lanes are here because their step needs the search
+            where = todo
         t_event = np.full(len(todo), np.nan)
         x_event = np.empty((len(todo), 5))
-        if search.any():
-            where = np.flatnonzero(search)
+        if where is not None:
             t_event[where], x_event[where] = _first_event(
                 group, todo[where], t_left[todo[where]], h,
                 None if scans is None else scans[where])
@@ -594,14 +597,13 @@ def _bisect_few(fixed: _Fixed, rows: np.ndarray, lo: list[float], hi: list[float
     lanes, patterns, ab, spread = (fixed.lanes[rows], fixed.patterns[rows], ab[rows],
                                    spread[rows])
     for _ in range(core._BISECTIONS):
-        still = [k for k in open_ if hi[k] - lo[k] > core._ROOT_TOL]
-        if len(still) < len(open_):
-            if not still:
+        where = [i for i, k in enumerate(open_) if hi[k] - lo[k] > core._ROOT_TOL]
+        if len(where) < len(open_):
+            if not where:
                 break
-            where = [open_.index(k) for k in still]
             rows, lanes, patterns, ab, spread, z = (a[where] for a in (rows, lanes, patterns,
                                                                         ab, spread, z))
-            open_ = still
+            open_ = [open_[i] for i in where]
         estimates = []
         for k in open_:
             low, high, width = lo[k], hi[k], hi[k] - lo[k]
