@@ -411,8 +411,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("-o", "--output-dir", type=Path, default=Path("results/verdict"),
                         metavar="DIR", help="the runs' and sweeps' folders (default "
                                             "results/verdict)")
-    parser.add_argument("--plots", type=Path, default=ROOT / "docs", metavar="DIR",
-                        help="where the box-plot figures go (default docs/)")
+    parser.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                        help="where the box-plot figures go (default: the output folder; "
+                             "docs/ for the figures of docs/results.md)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: one per core)")
     parser.add_argument("--seed", type=int, default=1, help="the sampler's seed (default 1)")
@@ -420,7 +421,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f"where the FMUs are (default {FMU_DIR})")
     args = parser.parse_args(argv)
     started = time.monotonic()
-    _, _, figures = verdict(args.samples, args.output_dir, args.plots, seed=args.seed,
+    plots = args.plots if args.plots is not None else args.output_dir
+    _, _, figures = verdict(args.samples, args.output_dir, plots, seed=args.seed,
                             workers=args.workers, fmu_dir=args.fmu_dir)
     print(f"figures: {', '.join(str(f) for f in figures)}; runs and sweeps: {args.output_dir}")
     print(f"run time: {time.monotonic() - started:.0f} s")

@@ -397,8 +397,8 @@ def _output_file_is_a_folder(tmp: Path, fmus: Path) -> list[str]:
 # id -> (argv from (tmp_path, fmu_dir), exit status, message needles)
 CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ...]]] = {
     "cli-tune-population-1": (_tune("--population", "1"), 2,
-                              ("flexjoint tune: error: the population must be >= 5",)),
-    "cli-tune-seed-negative": (_tune("--seed", "-1"), 2, ("the seed >= 0",)),
+                              ("flexjoint tune: error: population 1: must be >= 5 (--population)",)),
+    "cli-tune-seed-negative": (_tune("--seed", "-1"), 2, ("seed -1: must be >= 0 (--seed)",)),
     "cli-tune-no-setpoint": (lambda tmp, fmus: [
         "tune", str(ROOT / "scenarios" / "id_step_22V.toml"), "--controller", "PID",
         "-o", str(tmp / "out.toml")], 2,
@@ -485,7 +485,7 @@ CLI_CASES: dict[str, tuple[Callable[[Path, Path], list[str]], int, tuple[str, ..
           "measure its omega1 or omega2)"),)),
     "cli-sweep-batch-jacobi": (
         _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", "--ordering", "jacobi"), 2,
-        (("fig8_step.toml: ordering: the jacobi ordering (the batch engine steps the loop in "
+        (("--ordering jacobi: the jacobi ordering (the batch engine steps the loop in "
          "gauss-seidel order)"),)),
     "cli-sweep-batch-chunk-0": (
         _sweep("--vary", "plant.K=0.7:1.3", "--engine", "batch", "--chunk", "0"), 2,

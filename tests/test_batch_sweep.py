@@ -57,6 +57,25 @@ def _assert_same_metrics(batch: dict, fmu: dict) -> None:
                 continue
             assert math.isclose(float(ours[column]), float(value), rel_tol=1e-9), column
     assert batch["summary"]["runs"].keys() == fmu["summary"]["runs"].keys()
+    _assert_close(batch["summary"], fmu["summary"], "summary")
+
+
+def _assert_close(ours: object, theirs: object, where: str) -> None:
+    """Two summaries alike: numbers to 1e-9 relative (the fuzzy PID's lanes may differ from
+    the FMUs in the last bits, numpy's exp), everything else equal."""
+    if isinstance(theirs, dict):
+        assert isinstance(ours, dict) and ours.keys() == theirs.keys(), where
+        for key, value in theirs.items():
+            _assert_close(ours[key], value, f"{where}.{key}")
+    elif isinstance(theirs, list):
+        assert isinstance(ours, list) and len(ours) == len(theirs), where
+        for k, (a, b) in enumerate(zip(ours, theirs)):
+            _assert_close(a, b, f"{where}[{k}]")
+    elif isinstance(theirs, float) and not isinstance(ours, bool):
+        assert isinstance(ours, (int, float)), where
+        assert math.isclose(ours, theirs, rel_tol=1e-9), (where, ours, theirs)
+    else:
+        assert ours == theirs, where
 
 
 @pytest.mark.slow
@@ -66,7 +85,6 @@ def test_the_batch_engine_equals_the_fmu_engine_on_fig9a(fmu_dir: Path, tmp_path
     batch = _sweep(scenario, tmp_path / "batch", fmu_dir, "--samples", "24", "--engine", "batch")
     fmu = _sweep(scenario, tmp_path / "fmu", fmu_dir, "--samples", "24")
     _assert_same_metrics(batch, fmu)
-    assert batch["summary"] == fmu["summary"]
 
 
 @pytest.mark.parametrize("source, stop", [
@@ -117,7 +135,6 @@ def test_the_batch_engine_equals_the_fmu_engine_on_the_rig(fmu_dir: Path, tmp_pa
                    "batch", "--chunk", "4", vary=vary)
     fmu = _sweep(scenario, tmp_path / "fmu", fmu_dir, "--samples", "6", vary=vary)
     _assert_same_metrics(batch, fmu)
-    assert batch["summary"] == fmu["summary"]
     assert len({row["enc2.smoothing"] for row in batch["rows"]}) == 6
 
 
@@ -131,7 +148,6 @@ def test_a_sample_the_encoder_refuses_fails_alike_on_both_engines(fmu_dir: Path,
                    "batch", vary=vary)
     fmu = _sweep(scenario, tmp_path / "fmu", fmu_dir, "--samples", "2", vary=vary)
     _assert_same_metrics(batch, fmu)
-    assert batch["summary"] == fmu["summary"]
     ran, refused = sorted(row["error"] for row in batch["rows"])
     assert ran == "" and "instance 'enc1' refused fmi2DoStep at t = " in refused
     assert "EncoderSpeed 'enc1': doStep refused: theta = " in refused
@@ -147,7 +163,8 @@ def test_a_smoothing_that_is_not_whole_is_refused_up_front_on_both_engines(
                  "--in-process", "--fmu-dir", str(fmu_dir), "-o", str(tmp_path / "out"),
                  "--engine", engine])
     assert code == 2
-    assert ("3 of 3 samples are refused (narrow the range); sample 0 (enc2.smoothing = "
+    assert ("3 of 3 samples are refused (give the values as a list, e.g. abs:1,2,4,8); "
+            "sample 0 (enc2.smoothing = "
             in capsys.readouterr().err)
     assert not (tmp_path / "out").exists()
 
@@ -203,6 +220,5 @@ def test_noise_on_the_rig_is_the_masters_on_both_engines(fmu_dir: Path, tmp_path
                    "batch", vary=vary)
     fmu = _sweep(scenario, tmp_path / "fmu", fmu_dir, "--samples", "4", vary=vary)
     _assert_same_metrics(batch, fmu)
-    assert batch["summary"] == fmu["summary"]
     rms = {row["fuzzy_pid.rms_deviation_pct"] for row in batch["rows"]}
     assert len(rms) == 4 and "" not in rms  # measured under noise, a new one per sample

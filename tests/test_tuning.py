@@ -97,7 +97,8 @@ def test_tuned_file_says_how_it_was_tuned(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert f"written: {out}: " in printed
     # the report gives each case's vibration and effort beside its cost
-    [case] = [line for line in printed.splitlines() if line.startswith("case 1: cost ")]
+    [case] = [line for line in printed.splitlines()
+              if line.startswith("tune_nominal/pid: cost ")]
     assert all(f" {word} " in case for word in ("overshoot", "settling", "recovery",
                                                   "twist peak", "twist RMS", "effort"))
 
@@ -111,7 +112,7 @@ def test_tune_refuses_scenarios_without_the_controller(tmp_path, capsys):
 
 @pytest.mark.parametrize(("edit", "args", "message"), [
     (("[inputs]", "[parameters]\nplant.J2 = -1.0\n\n[inputs]"), [], "J2"),
-    (None, ["--seed", "-1"], "the seed >= 0"),
+    (None, ["--seed", "-1"], "seed -1: must be >= 0 (--seed)"),
     (None, ["--robust", "--vary", "controller.Kp0=0.5:2"], "tuning varies plant parameters"),
     (None, ["--robust", "--percentile", "150"], "the percentile within 0..100"),
     (None, ["--rms-limit", "-0.1"], "RMS limit -0.1: a finite number > 0"),
@@ -400,9 +401,9 @@ def test_flexjoint_tune_on_the_rig(tmp_path, capsys):
     tuned = load_parameter_file(out)["PID"]
     case = _rig_case(RIG, "PID", 10.0)
     [line] = [line for line in capsys.readouterr().out.splitlines()
-              if line.startswith("case 1: cost ")]
+              if line.startswith("fig10_rig/pid: cost ")]
     cost = case_cost("PID", tuned, case)
-    assert line.startswith(f"case 1: cost {cost:.4f};")
+    assert line.startswith(f"fig10_rig/pid: cost {cost:.4f} at its own plant;")
     assert f"{cost:.4f}" != f"{case_cost('PID', tuned, dataclasses.replace(case, sensing=None)):.4f}"
 
 

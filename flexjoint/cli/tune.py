@@ -24,14 +24,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Search the controller's parameters by differential evolution on the "
                     "runs of the scenarios that use it; the cost is ITAE + settling + "
                     "0.5*overshoot%, + recovery + 0.05*max deviation% with a load step, "
-                    "+ RMS deviation% with noise (see flexjoint.studies.tuning).")
+                    "+ RMS deviation% with noise, + 100 per percent or second above "
+                    "--rms-limit or a held requirement (see flexjoint.studies.tuning).")
     parser.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO",
                         help="scenario files (TOML); their runs that use the controller are "
                              "the tuning cases")
     parser.add_argument("--controller", required=True, choices=sorted(BOUNDS),
                         help="the controller model to tune")
     parser.add_argument("--population", type=int, default=50,
-                        help="members of the population (default 50, the same for both)")
+                        help="members of the population, >= 5 (default 50, the same for "
+                             "both)")
     parser.add_argument("--generations", type=int, default=40,
                         help="generations of differential evolution (default 40)")
     parser.add_argument("--seed", type=int, default=1,
@@ -85,15 +87,22 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             on_generation=lambda gen, cost: progress.advance(f"best cost {cost:.4f}"))
     output = args.output or Path(f"tuned_{args.controller}.toml")
     write_tuned(output, tuned, _provenance(args, tuned))
-    for case_number, (cost, metrics) in enumerate(zip(tuned.case_costs(),
-                                                      tuned.case_metrics()), start=1):
-        print(f"case {case_number}: cost {cost:.4f}; {_shown(metrics)}"
-              f"{_held(tuned.cases[case_number - 1].limits, metrics)}")
+    missed = 0
+    for case, cost, metrics in zip(tuned.cases, tuned.case_costs(), tuned.case_metrics()):
+        print(f"{case.name}: cost {cost:.4f} at its own plant; {_shown(metrics)}"
+              f"{_held(case.limits, metrics)}")
+        missed += sum(not _met(metrics.get(metric), limit) for metric, limit in case.limits)
     if tuned.plants is not None:
-        print(f"robust cost (percentile {args.percentile:g} over {len(tuned.plants)} plants): "
+        count = len(tuned.plants)
+        plants = (f"the nominal plant and {count} sampled ones" if any(
+            case.limits for case in tuned.cases) else f"{count} sampled plants")
+        print(f"robust cost (percentile {args.percentile:g} over {plants}): "
               f"{tuned.result.cost:.4f}")
     params = ", ".join(f"{k} = {v:.6g}" for k, v in tuned.result.params.items())
     print(f"written: {output}: {params}")
+    if missed:
+        print(f"warning: {missed} held requirement(s) NOT met; a larger budget (--population, "
+              "--generations) or looser requirements may meet them")
     return 0
 
 
@@ -109,7 +118,7 @@ def _shown(metrics: dict) -> str:
     for name, label, unit in _SHOWN:
         if name in metrics:
             value = metrics[name]
-            cells.append(f"{label} {'never' if value is None else f'{value:.4g}'} {unit}")
+            cells.append(f"{label} never" if value is None else f"{label} {value:.4g} {unit}")
     return ", ".join(cells)
 
 
@@ -117,10 +126,14 @@ def _held(limits: tuple[tuple[str, float], ...], metrics: dict) -> str:
     """The limits a case is held to, each with whether the tuned response meets it."""
     cells = []
     for metric, limit in limits:
-        value = metrics.get(metric)
-        met = value is not None and value <= limit
+        met = _met(metrics.get(metric), limit)
         cells.append(f"{metric} <= {limit:g} {'met' if met else 'NOT met'}")
     return f"; held to {', '.join(cells)}" if cells else ""
+
+
+def _met(value: float | None, limit: float) -> bool:
+    """Whether a metric meets a held limit (a time that never comes does not)."""
+    return value is not None and value <= limit
 
 
 def _provenance(args: argparse.Namespace, tuned: TunedController) -> str:

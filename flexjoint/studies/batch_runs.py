@@ -178,7 +178,8 @@ def unsupported(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
     source = scenario.source
     problems = []
     if (ordering or scenario.ordering) != "gauss-seidel":
-        problems.append(f"{source}: ordering: the {ordering or scenario.ordering} ordering "
+        where = f"--ordering {ordering}" if ordering else f"{source}: ordering"
+        problems.append(f"{where}: the {ordering or scenario.ordering} ordering "
                         "(the batch engine steps the loop in gauss-seidel order)")
     if scenario.metrics_output not in _OUTPUTS:
         problems.append(f"{source}: metrics.output: {scenario.metrics_output} (the batch "

@@ -260,8 +260,10 @@ def check_samples(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]]
     if refused:
         index, problem = refused[0]
         shown = ", ".join(f"{n} = {v!r}" for n, v in zip(names, values[index].tolist()))
+        fix = ("give the values as a list, e.g. abs:1,2,4,8" if "whole number" in problem
+               else "narrow the range")
         raise UserError(f"{scenario.source}: {len(refused)} of {len(values)} samples are "
-                        f"refused (narrow the range); sample {index} ({shown}): {problem}")
+                        f"refused ({fix}); sample {index} ({shown}): {problem}")
 
 
 def _sample_problem(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],

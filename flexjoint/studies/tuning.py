@@ -93,6 +93,8 @@ class TuningCase:
     ``sensing``, on the rig (``scenarios/fig10_rig.toml``): the speeds the controller sees
     through an encoder (``omega1``, ``omega2``), each with the encoder's parameters (named as
     in the ``EncoderSpeed`` FMU); None: it sees the plant's speeds.
+
+    ``name`` says where the case comes from (``scenario/run``), for reports.
     """
 
     omega_ref: float
@@ -105,6 +107,7 @@ class TuningCase:
     controller_params: Mapping[str, float] = field(default_factory=dict)
     limits: tuple[tuple[str, float], ...] = ()
     sensing: Mapping[str, Mapping[str, float]] | None = None
+    name: str = ""
 
 
 @dataclass(frozen=True)

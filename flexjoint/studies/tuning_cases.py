@@ -152,8 +152,10 @@ def tune_controller(scenarios: Sequence[str | Path], controller: str, *, populat
 
 def _check_settings(population: int, generations: int, seed: int, noise_weight: float,
                     rms_limit: float | None) -> None:
-    if population < 5 or generations < 1 or seed < 0:
-        raise UserError("the population must be >= 5, the generations >= 1 and the seed >= 0")
+    for name, value, least in (("population", population, 5), ("generations", generations, 1),
+                               ("seed", seed, 0)):
+        if value < least:
+            raise UserError(f"{name} {value}: must be >= {least} (--{name})")
     if not (math.isfinite(noise_weight) and noise_weight >= 0):
         raise UserError(f"noise weight {noise_weight!r}: a finite number >= 0")
     if rms_limit is not None and not (math.isfinite(rms_limit) and rms_limit > 0):
@@ -281,7 +283,8 @@ def _case(scenario: Scenario, run: Run) -> TuningCase:
                            steps) if run.noises else None  # the master's very samples
     return TuningCase(scenario.setpoint.value, scenario.stop_time, scenario.step_size,
                       tuple((e.time, e.value) for e in run.steps), plant, noise,
-                      run.noise_start(), controller, sensing=sensing)
+                      run.noise_start(), controller, sensing=sensing,
+                      name=f"{scenario.name}/{run.name}")
 
 
 def _sensing(scenario: Scenario, run: Run) -> dict[str, dict[str, float]] | None:
