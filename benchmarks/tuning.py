@@ -51,13 +51,7 @@ from scipy.stats import qmc
 from flexjoint.process_exit import run_then_exit
 from flexjoint.scenarios.schema import load_scenario
 from flexjoint.studies.batch_tuning import PopulationCosts
-from flexjoint.studies.tuning import (
-    BOUNDS,
-    NoiseTerms,
-    TuningCase,
-    case_cost,
-    robust_cost,
-)
+from flexjoint.studies.tuning import BOUNDS, ScalarCost, TuningCase, case_cost
 from flexjoint.studies.tuning_cases import TunedController, tune_controller, tuning_cases
 
 SCENARIOS = [ROOT / "scenarios" / "tune_nominal.toml", ROOT / "scenarios" / "tune_noise.toml"]
@@ -88,36 +82,19 @@ def timed(search: Callable[..., tuple[int, float, T]], *args: object) -> tuple[T
     return Timed(evaluations, *seconds, cost), made
 
 
-@dataclass(frozen=True)
-class ScalarCost:
-    """The tuner's cost of one parameter vector on the scalar closed loop, case by case."""
-
-    controller: str
-    names: tuple[str, ...]
-    cases: tuple[TuningCase, ...]
-    plants: tuple[dict[str, float], ...] | None
-    noise: NoiseTerms
-
-    def __call__(self, vector: np.ndarray) -> float:
-        params = dict(zip(self.names, vector.tolist()))
-        if self.plants is None:
-            return sum(case_cost(self.controller, params, case, self.noise)
-                       for case in self.cases)
-        return robust_cost(self.controller, params, self.cases, self.plants, noise=self.noise)
-
-
 def scalar_search(tuned: TunedController, population: int, generations: int, seed: int,
                   updating: str) -> tuple[int, float, None]:
     """The search of :func:`flexjoint.studies.tuning.tune` (its initial population, seed,
     tolerance, no polish) on the cases, plants and noise terms of ``tuned``, each candidate
-    costed by :class:`ScalarCost` one at a time."""
+    costed by :class:`flexjoint.studies.tuning.ScalarCost` one at a time."""
     controller, plants = tuned.result.controller, tuned.plants
     names = tuple(BOUNDS[controller])
     bounds = np.array([BOUNDS[controller][n] for n in names])
     unit = qmc.LatinHypercube(d=len(names), seed=seed).random(population)
     initial = bounds[:, 0] + unit * (bounds[:, 1] - bounds[:, 0])
     cost = ScalarCost(controller, names, tuple(tuned.cases),
-                      None if plants is None else tuple(dict(p) for p in plants), tuned.noise)
+                      None if plants is None else tuple(dict(p) for p in plants), 100.0,
+                      tuned.noise)
     result = differential_evolution(cost, bounds, init=initial, maxiter=generations, seed=seed,
                                     tol=1e-10, polish=False, updating=updating, workers=1)
     return int(result.nfev), float(result.fun), None

@@ -45,8 +45,8 @@ from flexjoint.fmu.loop.closed_loop import ClosedLoop
 from flexjoint.scenarios.metrics import BAND, response_metrics, vibration_metrics
 
 __all__ = ["BOUNDS", "FIXED", "LIMITABLE", "LOOP_RECORD", "NOISE_WEIGHT", "PID_EQUIVALENT",
-           "NoiseTerms", "TuningCase", "TuningResult", "case_cost", "case_events", "case_metrics",
-           "limit_penalty", "limit_penalty_floor", "response_cost", "response_cost_floor",
+           "NoiseTerms", "ScalarCost", "TuningCase", "TuningResult", "case_cost", "case_events",
+           "case_metrics", "limit_penalty", "limit_penalty_floor", "response_cost", "response_cost_floor",
            "robust_cost", "robust_plant_set", "simulate_loop", "tune"]
 
 UNSETTLED = 10.0
@@ -408,7 +408,7 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
     TuningResult
     """
     names = list(BOUNDS[controller])
-    objective = _Objective(controller, tuple(names), tuple(cases),
+    objective = ScalarCost(controller, tuple(names), tuple(cases),
                            None if plants is None else tuple(dict(p) for p in plants),
                            percentile, noise)
     generation = [0]
@@ -439,8 +439,10 @@ def tune(controller: str, cases: Sequence[TuningCase], *, population: int = 50,
 
 
 @dataclass(frozen=True)
-class _Objective:
-    """The cost of a parameter vector (picklable, for parallel evaluation)."""
+class ScalarCost:
+    """The cost of a parameter vector on the scalar closed loop, case by case: what the
+    batch search charges (:mod:`flexjoint.studies.batch_tuning`), computed one candidate at
+    a time (picklable; the reference the batch search is held to)."""
 
     controller: str
     names: tuple[str, ...]
