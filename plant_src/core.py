@@ -47,6 +47,8 @@ __all__ = [
     "PlantModel",
     "build_model",
     "fastest_swing",
+    "illinois_estimate",
+    "illinois_update",
     "steady_state_voltage",
 ]
 
@@ -167,6 +169,36 @@ def steady_state_voltage(params: Mapping[str, float] | None, omega: float,
     load = (p["C1"] + p["C2"]) * omega + sign * (p["f1"] + p["f2"]) - tau_d2
     current = load / (p["Km"] * p["i_m"])
     return p["R"] * current + p["Ke"] * p["i_m"] * omega
+
+
+def illinois_estimate(lo: float, hi: float, g_lo: float, g_hi: float) -> float:
+    """The next estimate of a guard crossing in ``[lo, hi]`` (guard values ``g_lo``,
+    ``g_hi`` at the ends): the secant's root, kept half of ``_ROOT_TOL`` inside the bracket,
+    the midpoint where the secant has none inside it (equal or non-finite guard values)."""
+    width = hi - lo
+    margin = 0.5 * _ROOT_TOL
+    c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else lo + 0.5 * width
+    if not lo < c < hi:
+        c = lo + 0.5 * width
+    elif c < lo + margin:
+        c = lo + margin
+    elif c > hi - margin:
+        c = hi - margin
+    return c
+
+
+def illinois_update(lo: float, hi: float, g_lo: float, g_hi: float, side: int, c: float,
+                    g: float, crossed: bool) -> tuple[float, float, float, float, int]:
+    """The bracket after trying ``c`` (guard value ``g``): a crossed estimate is the new
+    ``hi``, any other the new ``lo``; the guard value of an end that stays twice in a row
+    is halved (Illinois).  ``side`` is -1 or 1 for the end that moved last, 0 at first."""
+    if crossed:
+        if side == -1:
+            g_lo *= 0.5
+        return lo, c, g_lo, g, -1
+    if side == 1:
+        g_hi *= 0.5
+    return c, hi, g, g_hi, 1
 
 
 class PlantIntegrator:
@@ -508,27 +540,11 @@ class PlantIntegrator:
         g_lo = self._guard_floor(self._propagate(lo) if lo > 0.0 else self.z[:5])
         g_hi = self._guard_floor(self._propagate(hi))
         side = 0
-        margin = 0.5 * _ROOT_TOL
         for _ in range(_BISECTIONS):
-            width = hi - lo
-            if width <= _ROOT_TOL:
+            if hi - lo <= _ROOT_TOL:
                 break
-            c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else lo + 0.5 * width
-            if not lo < c < hi:
-                c = lo + 0.5 * width
-            elif c < lo + margin:
-                c = lo + margin
-            elif c > hi - margin:
-                c = hi - margin
+            c = illinois_estimate(lo, hi, g_lo, g_hi)
             x = self._propagate(c)
-            if self._crossed(x):
-                hi, g_hi = c, self._guard_floor(x)
-                if side == -1:
-                    g_lo *= 0.5
-                side = -1
-            else:
-                lo, g_lo = c, self._guard_floor(x)
-                if side == 1:
-                    g_hi *= 0.5
-                side = 1
+            lo, hi, g_lo, g_hi, side = illinois_update(lo, hi, g_lo, g_hi, side, c,
+                                                       self._guard_floor(x), self._crossed(x))
         return hi

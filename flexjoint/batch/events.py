@@ -591,7 +591,6 @@ def _bisect_few(fixed: _Fixed, rows: np.ndarray, lo: list[float], hi: list[float
     ends, states = np.array(hi), x_hi.copy()
     side = [0] * count
     open_ = list(range(count))
-    margin = 0.5 * core._ROOT_TOL
     ab, spread = fixed.mode_matrices()
     z = fixed.z[rows][:, :, None]
     lanes, patterns, ab, spread = (fixed.lanes[rows], fixed.patterns[rows], ab[rows],
@@ -604,34 +603,16 @@ def _bisect_few(fixed: _Fixed, rows: np.ndarray, lo: list[float], hi: list[float
             rows, lanes, patterns, ab, spread, z = (a[where] for a in (rows, lanes, patterns,
                                                                         ab, spread, z))
             open_ = [open_[i] for i in where]
-        estimates = []
-        for k in open_:
-            low, high, width = lo[k], hi[k], hi[k] - lo[k]
-            c = (high - g_hi[k] * width / (g_hi[k] - g_lo[k]) if g_hi[k] != g_lo[k]
-                 else low + 0.5 * width)
-            if not low < c < high:
-                c = low + 0.5 * width
-            elif c < low + margin:
-                c = low + margin
-            elif c > high - margin:
-                c = high - margin
-            estimates.append(c)
+        estimates = [core.illinois_estimate(lo[k], hi[k], g_lo[k], g_hi[k]) for k in open_]
         pg = exact_matrices(fixed.plants, lanes, patterns, np.array(estimates), ab, spread)[0]
         x = np.matmul(pg, z)[:, :, 0]  # the core's _propagate(c)
         crossed, g = fixed.guards(rows, x)
         for position, (k, c, hit, value) in enumerate(zip(open_, estimates, crossed.tolist(),
                                                           g.tolist())):
+            lo[k], hi[k], g_lo[k], g_hi[k], side[k] = core.illinois_update(
+                lo[k], hi[k], g_lo[k], g_hi[k], side[k], c, value, hit)
             if hit:
-                hi[k], g_hi[k] = c, value
                 states[k] = x[position]
-                if side[k] == -1:
-                    g_lo[k] *= 0.5
-                side[k] = -1
-            else:
-                lo[k], g_lo[k] = c, value
-                if side[k] == 1:
-                    g_hi[k] *= 0.5
-                side[k] = 1
     ends[:] = hi
     return ends, states
 
