@@ -56,7 +56,8 @@ def test_the_controller_sees_the_encoders_estimate_from_the_counts_up_to_each_st
 def test_both_rig_scenarios_meet_their_requirements(fmu_dir, tmp_path, capsys):
     """flexjoint test: both controllers settle within the paper's 0.5 s on the rig and
     recover from the load step within Fig. 9a's times; the voltage stays within 24 V; the
-    runs' CSVs hold the true and the measured speeds."""
+    runs' CSVs hold the true and the measured speeds, and the metrics the spring's twist and
+    the effort, which the quantised speeds make busy (over 1 V; 0.33 V on the true speeds)."""
     status = main(["test", str(RIG), str(DISTURBANCE), "-o", str(tmp_path), "--fmu-dir",
                    str(fmu_dir)])
     out = capsys.readouterr().out
@@ -68,6 +69,8 @@ def test_both_rig_scenarios_meet_their_requirements(fmu_dir, tmp_path, capsys):
         header = (tmp_path / "fig10_rig" / f"{run}.csv").read_text().splitlines()[0]
         for column in ("plant.omega1", "plant.omega2", "enc1.omega", "enc2.omega"):
             assert f'"{column}"' in header
+        assert 3000.0 < metrics[run]["twist_peak_mrad"] < 5000.0
+        assert 1.0 < metrics[run]["effort_rms_v"] < 2.0
 
 
 @pytest.mark.parametrize("path", [RIG, DISTURBANCE], ids=lambda path: path.stem)
