@@ -45,8 +45,11 @@ __all__ = [
     "STATE_NAMES",
     "PlantIntegrator",
     "PlantModel",
+    "active_guard",
     "build_model",
     "fastest_swing",
+    "guard_series",
+    "guard_values",
     "illinois_estimate",
     "illinois_update",
     "steady_state_voltage",
@@ -59,8 +62,11 @@ _MAX_EVENTS_PER_STEP = 32  # bounds the work of a step; real runs see a handful 
 _SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
 _MAX_PIECES = 1_000_000  # most pieces of one step (see PlantIntegrator.max_step)
 _BISECTIONS = 60  # most root-finding iterations per event
-_ROOT_TOL = 1e-13  # s: width of the bracket around an event time
+_ROOT_TOL = 1e-15  # s: width of the bracket around an event time
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
+_SERIES_TERMS = 44  # terms of the guards' Taylor series over half a scan interval
+_SERIES_REACH = 6.0  # largest ||A||_1 times the interval it serves: the last term's bound
+# 6**44 / 44! is 6e-21, the largest 6**6 / 6! = 65 (the rounding it carries, in ulps)
 _SCALINGS: dict[bytes, tuple[np.ndarray, bool]] = {}  # balancings by matrix, across plants
 
 # Rows of the step matrix (:meth:`PlantIntegrator._step_matrix`), each applied to ``z``; a
@@ -187,18 +193,81 @@ def illinois_estimate(lo: float, hi: float, g_lo: float, g_hi: float) -> float:
     return c
 
 
-def illinois_update(lo: float, hi: float, g_lo: float, g_hi: float, side: int, c: float,
-                    g: float, crossed: bool) -> tuple[float, float, float, float, int]:
-    """The bracket after trying ``c`` (guard value ``g``): a crossed estimate is the new
-    ``hi``, any other the new ``lo``; the guard value of an end that stays twice in a row
-    is halved (Illinois).  ``side`` is -1 or 1 for the end that moved last, 0 at first."""
+def active_guard(g_hi: list[float]) -> int:
+    """The joint whose guard the root finding follows: the lower at the crossed end (joint
+    I on a tie), the one that crossed there."""
+    return 0 if g_hi[0] <= g_hi[1] else 1
+
+
+def illinois_update(lo: float, hi: float, g_lo: list[float], g_hi: list[float], side: int,
+                    c: float, g: list[float], crossed: bool, active: int
+                    ) -> tuple[float, float, list[float], list[float], int]:
+    """The bracket after trying ``c`` (the joints' guard values ``g``, ``active`` the one
+    the estimate followed): a crossed estimate is the new ``hi``, any other the new ``lo``;
+    the active guard's value at an end that stays twice in a row is halved (Illinois).
+    ``side`` is -1 or 1 for the end that moved last, 0 at first."""
     if crossed:
         if side == -1:
-            g_lo *= 0.5
+            g_lo = list(g_lo)
+            g_lo[active] *= 0.5
         return lo, c, g_lo, g, -1
     if side == 1:
-        g_hi *= 0.5
+        g_hi = list(g_hi)
+        g_hi[active] *= 0.5
     return c, hi, g, g_hi, 1
+
+
+def guard_series(ab: np.ndarray, torque_z: np.ndarray, span: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The Taylor series of the guards' signals over ``span`` seconds, for a stack of modes.
+
+    In a mode with ``[A | B]`` (inputs held), ``z(s) = expm(M s) z(0)``, ``M = [[A, B], [0,
+    0]]``; the speeds and torques (``R z``, rows ``omega1, omega2, torque1, torque2``) are
+    ``sum_k u**k R (M span)**k / k! z(0)`` at ``s = u span``.  The root finding of an event
+    evaluates that sum instead of an exponential per iteration (:func:`guard_values`); it
+    converges for ``u`` in ``[0, 1]`` to float64's precision when ``||A||_1 span`` is at
+    most ``_SERIES_REACH`` (the last term's bound is then ``6**44 / 44!``, 6e-21).
+
+    Parameters
+    ----------
+    ab : ndarray (L, 5, 9)
+        Each mode's ``[A | B]`` (a stuck joint's rows zero).
+    torque_z : ndarray (L, 2, 9)
+        The rows giving the torques on the joints from ``z``.
+    span : float
+        The interval the series serves, s.
+
+    Returns
+    -------
+    tuple
+        The terms (L, 4 * _SERIES_TERMS, 9), row ``j * _SERIES_TERMS + k`` the ``k``-th of
+        signal ``j`` (applied to ``z(0)``: each signal's coefficients, contiguous), and
+        whether the series serves each mode (L,).
+    """
+    count = len(ab)
+    terms = np.empty((count, 4, _SERIES_TERMS, 9))
+    term = np.zeros((count, 4, 9))
+    term[:, 0, _OMEGA[0]] = 1.0
+    term[:, 1, _OMEGA[1]] = 1.0
+    term[:, 2:] = torque_z
+    terms[:, :, 0] = term
+    scaled = ab * span
+    for k in range(1, _SERIES_TERMS):  # R M^k span^k / k!: rows 5-8 of M are zero
+        term = np.matmul(term[:, :, :5], scaled) / k
+        terms[:, :, k] = term
+    reach = np.max(np.sum(np.abs(ab[:, :, :5]), axis=1), axis=1) * span
+    return terms.reshape(count, 4 * _SERIES_TERMS, 9), reach <= _SERIES_REACH
+
+
+def guard_values(coefficients: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The speeds and torques ``[omega1, omega2, torque1, torque2]`` at ``s = u span`` from
+    the coefficients of :func:`guard_series` (its terms applied to ``z(0)``, (L, 4,
+    _SERIES_TERMS)), for each of a stack (``u``: (L,)): (L, 4)."""
+    powers = np.empty((len(u), _SERIES_TERMS, 1))
+    powers[:, 0, 0] = 1.0
+    powers[:, 1:, 0] = u[:, None]
+    np.cumprod(powers, axis=1, out=powers)
+    return np.matmul(coefficients, powers)[:, :, 0]
 
 
 class PlantIntegrator:
@@ -223,6 +292,7 @@ class PlantIntegrator:
         self._cache: dict[tuple[bool, bool, float], np.ndarray] = {}
         self._cached_step = 0.0
         self._scan_cache: dict[tuple[bool, bool, float], np.ndarray] = {}
+        self._series_cache: dict[tuple[bool, bool, float], tuple[np.ndarray, bool]] = {}
         self._scalings: dict[tuple[bool, bool], tuple[np.ndarray, bool]] = {}
         self._friction = model.friction
         self._frictional = [j for j in (0, 1) if model.friction[j] > 0.0]
@@ -302,7 +372,7 @@ class PlantIntegrator:
             end = self._step_matrix(t_left, cache=(t_left == h)).dot(self.z)
             r = end.tolist()
             search = t_left > self._trusted_span or self._needs_event_search(r, t_left)
-            t_event = self._first_event(t_left) if search else None
+            t_event = self._first_event(t_left, self._series_span(h)) if search else None
             if t_event is None:  # no mode change: the product holds the end of the step
                 if not math.isfinite(r[0] + r[1] + r[2] + r[3] + r[4]):  # NaN, inf, overflow
                     return self._discard(before, self._overflow(e_a, tau_d2, whole))
@@ -322,6 +392,15 @@ class PlantIntegrator:
         if not math.isfinite(sum(self._x)):
             return self._discard(before, self._overflow(e_a, tau_d2, whole))
         return True
+
+    def _series_span(self, h: float) -> float:
+        """The span of the guard series over a step of ``h``: half the scan's interval, of
+        the cached step where ``h`` is within a master's jitter of it (as the step matrix
+        takes it), so that the root finding does not depend on the jitter."""
+        cached = self._cached_step
+        if h != cached and abs(h - cached) <= _SAME_STEP * cached:
+            h = cached
+        return h / (2 * _SCAN_POINTS)
 
     def _step_in_pieces(self, e_a: float, tau_d2: float, h: float) -> bool:
         """:meth:`step` over more than one event span: in equal pieces of at most one."""
@@ -500,8 +579,10 @@ class PlantIntegrator:
                 return True
         return False
 
-    def _first_event(self, t: float) -> float | None:
-        """Time of the first mode change within ``(0, t]``, or None when there is none."""
+    def _first_event(self, t: float, span: float) -> float | None:
+        """Time of the first mode change within ``(0, t]``, or None when there is none
+        (``span``: half the scan's interval over a whole step, at least half of
+        ``t / _SCAN_POINTS``)."""
         dt = t / _SCAN_POINTS
         key = (self.modes[0] == 0, self.modes[1] == 0, dt)
         pg = self._scan_cache.get(key)
@@ -514,37 +595,87 @@ class PlantIntegrator:
         for k in range(1, _SCAN_POINTS + 1):
             z[:5] = pg @ z
             if self._crossed(z[:5]):
-                return self._bisect((k - 1) * dt, k * dt)
+                return self._bisect((k - 1) * dt, k * dt, span)
         return None
 
-    def _guard_floor(self, x: np.ndarray) -> float:
-        """The smallest guard value at state ``x``: continuous, and below zero once crossed."""
+    def _joint_guards(self, x: np.ndarray) -> tuple[list[float], bool]:
+        """Each joint's guard at state ``x`` (inf for one without friction) and whether one
+        has crossed: a sliding joint's speed times its direction, a stuck one's friction
+        less the torque on it (continuous, below zero once crossed)."""
         torques = self._torque_z[:, :5] @ x + self._torque_z[:, 5:] @ self.z[5:]
-        values = []
-        for j in self._frictional:
-            m = self.modes[j]
-            values.append(m * x[_OMEGA[j]] if m != 0 else
-                          self.model.friction[j] - abs(torques[j]))
-        return float(min(values))
+        return self._series_guards([x[_OMEGA[0]], x[_OMEGA[1]], *torques.tolist()])
 
-    def _bisect(self, lo: float, hi: float) -> float:
+    def _bisect(self, lo: float, hi: float, span: float) -> float:
         """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``.
 
         Illinois (regula falsi, halving the guard value of an end that stays twice) on the
-        smallest guard, until the bracket is below ``_ROOT_TOL`` seconds.  The estimate is
-        kept half the tolerance inside the bracket: once one end sits at the crossing, the
-        next estimate lands just across it and closes the bracket (about six iterations per
-        event).  An estimate outside the bracket (equal or non-finite guard values) falls
-        back to the midpoint.
+        guard of the joint that crossed at ``hi`` (:func:`active_guard`; the smallest of
+        both guards would be flat wherever the other joint's is the smaller, and the secant
+        slow), until the bracket is below ``_ROOT_TOL`` seconds; an estimate at which either
+        guard has crossed is the new ``hi``.  The estimate is kept half the tolerance inside
+        the bracket: once one end sits at the crossing, the next estimate lands just across
+        it and closes the bracket.  An estimate outside the bracket (equal or non-finite
+        guard values) falls back to the midpoint.  The guards at the ends come from the exact solution, at the
+        estimates from its Taylor series (:func:`guard_series`) about the nearer end of the
+        first bracket (at most ``span``, half of it, away) where the mode's series serves
+        that span, else from the exact solution too.
         """
-        g_lo = self._guard_floor(self._propagate(lo) if lo > 0.0 else self.z[:5])
-        g_hi = self._guard_floor(self._propagate(hi))
-        side = 0
+        x_lo = self._propagate(lo) if lo > 0.0 else self.z[:5]
+        x_hi = self._propagate(hi)
+        g_lo, g_hi = self._joint_guards(x_lo)[0], self._joint_guards(x_hi)[0]
+        coefficients = self._series_at(x_lo, x_hi, span)
+        ends, side = (lo, hi), 0
         for _ in range(_BISECTIONS):
             if hi - lo <= _ROOT_TOL:
                 break
-            c = illinois_estimate(lo, hi, g_lo, g_hi)
-            x = self._propagate(c)
-            lo, hi, g_lo, g_hi, side = illinois_update(lo, hi, g_lo, g_hi, side, c,
-                                                       self._guard_floor(x), self._crossed(x))
+            active = active_guard(g_hi)
+            c = illinois_estimate(lo, hi, g_lo[active], g_hi[active])
+            if coefficients is None:
+                g, crossed = self._joint_guards(self._propagate(c))
+            else:
+                near = 0 if c - ends[0] <= ends[1] - c else 1
+                values = guard_values(coefficients[near:near + 1],
+                                      np.array([(c - ends[near]) / span]))
+                g, crossed = self._series_guards(values[0].tolist())
+            lo, hi, g_lo, g_hi, side = illinois_update(lo, hi, g_lo, g_hi, side, c, g,
+                                                       crossed, active)
         return hi
+
+    def _series_at(self, x_lo: np.ndarray, x_hi: np.ndarray, span: float
+                   ) -> np.ndarray | None:
+        """The guards' series coefficients (2, 4, _SERIES_TERMS) about states ``x_lo`` and
+        ``x_hi`` (inputs from ``z``) in the current mode over ``span``; None where the series
+        does not serve it."""
+        key = (self.modes[0] == 0, self.modes[1] == 0, span)
+        known = self._series_cache.get(key)
+        if known is None:
+            ab = self._ab.copy()
+            for j, stuck in enumerate(key[:2]):
+                if stuck:
+                    ab[_THETA[j], :] = ab[_OMEGA[j], :] = 0.0
+            terms, serves = guard_series(ab[None], self._torque_z[None], span)
+            known = terms[0], bool(serves[0])
+            if len(self._series_cache) > 64:
+                self._series_cache.clear()
+            self._series_cache[key] = known
+        terms, serves = known
+        if not serves:
+            return None
+        z = np.repeat(self.z[:, None], 2, axis=1)
+        z[:5, 0], z[:5, 1] = x_lo, x_hi
+        return np.ascontiguousarray((terms @ z).T).reshape(2, 4, _SERIES_TERMS)
+
+    def _series_guards(self, values: list[float]) -> tuple[list[float], bool]:
+        """:meth:`_joint_guards` from the speeds and torques ``values`` (``[omega1, omega2,
+        torque1, torque2]``)."""
+        guards, crossed = [math.inf, math.inf], False
+        for j in self._frictional:
+            m = self.modes[j]
+            if m != 0:
+                guards[j] = m * values[j]
+                crossed = crossed or guards[j] <= 0.0
+            else:
+                torque = abs(values[2 + j])
+                guards[j] = self.model.friction[j] - torque
+                crossed = crossed or torque > self.model.friction[j]
+        return guards, crossed

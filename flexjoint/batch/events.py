@@ -2,12 +2,14 @@
 
 A step in which a friction guard crosses zero, or comes within reach of it, is where the
 plant core spends its time: :meth:`PlantIntegrator._step_once` scans the step at
-``_SCAN_POINTS`` points, locates the first crossing by Illinois root finding on the exact
-solution (a matrix exponential per iteration), moves the state there, decides the modes
-anew and goes on with the rest of the step.  :func:`step_with_events` does exactly that for
-every lane of a batch that needs it at once: the same loop, the same scan, the same
-iterations with the same arithmetic, each lane with its own bracket, the matrix exponentials
-of all lanes in one stacked evaluation (:func:`expm_lanes`).  Numpy hands each lane's
+``_SCAN_POINTS`` points, locates the first crossing by Illinois root finding on the guard
+that crossed (at the bracket's ends from the exact solution, at the iterations from its
+Taylor series, :func:`~flexjoint.fmu.plant.core.guard_series`), moves the state there (the
+exact solution again), decides the modes anew and goes on with the rest of the step.
+:func:`step_with_events` does exactly that for every lane of a batch that needs it at once:
+the same loop, the same scan, the same iterations with the same arithmetic, each lane with
+its own bracket, the matrix exponentials of all lanes in one stacked evaluation
+(:func:`expm_lanes`).  Numpy hands each lane's
 products to the same BLAS and LAPACK routines, with the same shapes, as the core, so each
 lane's result is the core's to the bit (``tests/test_batch.py`` holds the two equal).
 
@@ -15,11 +17,11 @@ What the core caches, the batch keeps per lane and stuck pattern
 (:class:`~flexjoint.batch.plant.PlantLanes`): the step matrix over ``h``
 (:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS``, the matrices over the
 scan's points ``k h / _SCAN_POINTS`` (the ends of the bracket the root finding starts from
-after the scan of a whole step) and whether the mode's balancing spreads the states
-(:func:`balance_spreads`), each computed once, for all the lanes that need it at once, with
-the core's operations.  The state at the located event is
-the one the root finding computed at the crossed end of its bracket (the core computes the
-same product once more).
+after the scan of a whole step), the guard series and whether the mode's balancing spreads
+the states (:func:`balance_spreads`), each computed once, for all the lanes that need it at
+once, with the core's operations.  The state at the located event is the core's product at
+the crossed end of its bracket (the one the root finding computed where a mode's series
+does not serve).
 
 A lane whose step the core would discard (a result that is not finite, more than
 ``_MAX_EVENTS_PER_STEP`` events) is handed back, and its integrator takes the step itself,
@@ -365,25 +367,36 @@ class _Fixed:
 
     def guards(self, sub: np.ndarray | slice, x: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_crossed` and :meth:`_guard_floor` (the smallest guard of the joints with
-        friction) of the lanes ``sub`` at state ``x``."""
-        speed = self.modes[sub] * x[:, 1::2]  # m omega1, m omega2
-        if self.all_sliding:
-            crossed = speed <= 0.0
-            values = speed
-        else:
+        """The core's ``_joint_guards`` of the lanes ``sub`` at state ``x``: whether a guard
+        has crossed (L,) and each joint's guard (L, 2; inf without friction)."""
+        torque = None
+        if not self.all_sliding:
             torque = np.matmul(self.tz_state[sub], x[:, :, None])[:, :, 0]
             torque += self.tz_inputs[sub]
+        return self._judge(sub, x[:, 1::2], torque)
+
+    def series_guards(self, sub: np.ndarray, values: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """The core's ``_series_guards`` of the lanes ``sub``: :meth:`guards` from the
+        speeds and torques ``values`` (L, 4)."""
+        return self._judge(sub, values[:, :2], None if self.all_sliding else values[:, 2:])
+
+    def _judge(self, sub: np.ndarray | slice, omega: np.ndarray, torque: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`guards` from the joints' speeds and (unless all slide) torques (L, 2)."""
+        speed = self.modes[sub] * omega
+        if torque is None:
+            crossed, guards = speed <= 0.0, speed
+        else:
             torque = np.abs(torque)
-            friction = self.friction[sub]
-            sliding = self.sliding[sub]
+            friction, sliding = self.friction[sub], self.sliding[sub]
             crossed = np.where(sliding, speed <= 0.0, torque > friction)
-            values = np.where(sliding, speed, friction - torque)
+            guards = np.where(sliding, speed, friction - torque)
         if not self.all_frictional:
             frictional = self.frictional[sub]
-            values = np.where(frictional, values, np.inf)
+            guards = np.where(frictional, guards, np.inf)
             crossed &= frictional
-        return crossed.any(axis=1), np.minimum(values[:, 0], values[:, 1])
+        return crossed.any(axis=1), guards
 
     def crossed(self, sub: np.ndarray | slice, x: np.ndarray) -> np.ndarray:
         """:meth:`_crossed` of the lanes ``sub`` at state ``x``: a sliding joint's speed
@@ -526,95 +539,169 @@ def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
             point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:meth:`_bisect` for each lane's bracket: Illinois on the smallest guard, the estimate
     kept half the tolerance inside the bracket, the same iterations and arithmetic, until
-    each bracket is below ``_ROOT_TOL``; the crossed ends and the states there.
+    each bracket is below ``_ROOT_TOL``; the crossed ends and the states there (the core's
+    ``_propagate`` of the end, which ``_step_once`` takes).
 
     ``rows`` index the lanes of ``fixed``; a lane's ``point`` is ``k`` when its bracket is
     the scan's ``[(k - 1) h / 8, k h / 8]`` over a whole step (the matrices over its ends
     are kept, :meth:`~flexjoint.batch.plant.PlantLanes.point_matrices`), 0 otherwise.  The
-    brackets still open are kept together, in order (a lane's values do not depend on which
-    others are open).
+    guards at the estimates come from each lane's guard series where it serves, else from
+    the exact solution (:class:`_Estimates`).  The brackets still open are kept together,
+    in order (a lane's values do not depend on which others are open).
     """
     count = len(rows)
     x_lo, x_hi = _bracket_states(fixed, rows, lo, hi, point)
-    g_lo = fixed.guards(rows, x_lo)[1]
+    g_lo = fixed.guards(rows, x_lo)[1]  # (L, 2): each joint's
     g_hi = fixed.guards(rows, x_hi)[1]
+    estimates = _Estimates(fixed, rows, lo, hi, x_lo, x_hi)
     if count <= _FEW_BRACKETS:
-        return _bisect_few(fixed, rows, lo.tolist(), hi.tolist(), g_lo.tolist(),
-                           g_hi.tolist(), x_hi)
+        ends, states = _bisect_few(estimates, lo.tolist(), hi.tolist(), g_lo.tolist(),
+                                   g_hi.tolist(), x_hi)
+    else:
+        ends, states = _bisect_many(estimates, lo, hi, g_lo, g_hi, x_hi)
+    return ends, estimates.finish(ends, states)
+
+
+class _Estimates:
+    """The guards at the root finding's estimates for a set of brackets: from the guard
+    series about the nearer end of each first bracket where the lane's series serves (the
+    core's ``_series_at`` and ``guard_values``), else from the exact solution; the exact
+    states at the crossed ends once the brackets are closed."""
+
+    def __init__(self, fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 x_lo: np.ndarray, x_hi: np.ndarray) -> None:
+        self.fixed, self.rows = fixed, rows
+        self.lanes, self.patterns = fixed.lanes[rows], fixed.patterns[rows]
+        self.z = fixed.z[rows][:, :, None]
+        self.starts, self.stops = lo.copy(), hi.copy()
+        self.span = fixed.plants.h / (2 * core._SCAN_POINTS)
+        terms, self.serves = fixed.plants.series(self.lanes, self.patterns)
+        self.all_serve = bool(self.serves.all())
+        self.coefficients = np.empty((len(rows), 2, 4, core._SERIES_TERMS))
+        serving = np.flatnonzero(self.serves)
+        if serving.size:
+            ends = np.repeat(fixed.z[rows[serving]][:, :, None], 2, axis=2)  # (L, 9, 2)
+            ends[:, :5, 0], ends[:, :5, 1] = x_lo[serving], x_hi[serving]
+            self.coefficients[serving] = np.matmul(terms[serving], ends).transpose(
+                0, 2, 1).reshape(len(serving), 2, 4, core._SERIES_TERMS)
+        self.ab, self.spread = fixed.mode_matrices()
+
+    def at(self, positions: np.ndarray, c: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Whether a guard has crossed and each joint's guard at estimate ``c`` of each
+        bracket ``positions`` (into the brackets), and the exact states there where the
+        series does not serve (None when it serves all)."""
+        if self.all_serve:
+            return (*self._series_guards(positions, c), None)
+        serves = self.serves[positions]
+        if not serves.any():
+            return self._exact_guards(positions, c)
+        crossed, g = np.empty(len(positions), dtype=bool), np.empty((len(positions), 2))
+        x = np.empty((len(positions), 5))  # the exact states where the series does not serve
+        crossed[serves], g[serves] = self._series_guards(positions[serves], c[serves])
+        rest = ~serves
+        crossed[rest], g[rest], x[rest] = self._exact_guards(positions[rest], c[rest])
+        return crossed, g, x
+
+    def _series_guards(self, positions: np.ndarray, c: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        starts, stops = self.starts[positions], self.stops[positions]
+        near = c - starts > stops - c  # False: about the start, the core's near = 0
+        u = (c - np.where(near, stops, starts)) / self.span
+        values = core.guard_values(self.coefficients[positions, near.astype(np.intp)], u)
+        return self.fixed.series_guards(self.rows[positions], values)
+
+    def _exact_guards(self, positions: np.ndarray, c: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rows = self.rows[positions]
+        pg = exact_matrices(self.fixed.plants, self.lanes[positions], self.patterns[positions],
+                            c, self.ab[rows], self.spread[rows])[0]
+        x = np.matmul(pg, self.z[positions])[:, :, 0]  # the core's _propagate(c)
+        return (*self.fixed.guards(rows, x), x)
+
+    def finish(self, ends: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The states at the crossed ends: the exact ones the iterations left in ``states``
+        where the series does not serve, the core's ``_propagate`` of the end elsewhere."""
+        serving = np.flatnonzero(self.serves)
+        if serving.size:
+            rows = self.rows[serving]
+            pg = exact_matrices(self.fixed.plants, self.lanes[serving], self.patterns[serving],
+                                ends[serving], self.ab[rows], self.spread[rows])[0]
+            states[serving] = np.matmul(pg, self.z[serving])[:, :, 0]
+        return states
+
+
+def _bisect_many(estimates: _Estimates, lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray,
+                 g_hi: np.ndarray, x_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The iterations of :func:`_bisect` for many brackets, as arrays."""
+    count = len(lo)
     ends, states = np.empty(count), np.empty((count, 5))
     side = np.zeros(count)
     open_ = np.arange(count)
     margin = 0.5 * core._ROOT_TOL
-    lanes, patterns = fixed.lanes[rows], fixed.patterns[rows]
-    ab, spread = fixed.mode_matrices()
-    ab, spread, z = ab[rows], spread[rows], fixed.z[rows][:, :, None]
     for _ in range(core._BISECTIONS):
         width = hi - lo
         closed = width <= core._ROOT_TOL
         if closed.any():
             ends[open_[closed]], states[open_[closed]] = hi[closed], x_hi[closed]
             keep = ~closed
-            (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width, lanes, patterns, ab, spread,
-             z) = (a[keep] for a in (open_, rows, lo, hi, g_lo, g_hi, side, x_hi, width,
-                                     lanes, patterns, ab, spread, z))
+            open_, lo, hi, g_lo, g_hi, side, x_hi, width = (
+                a[keep] for a in (open_, lo, hi, g_lo, g_hi, side, x_hi, width))
             if not open_.size:
                 return ends, states
+        brackets = np.arange(len(open_))
+        active = np.where(g_hi[:, 0] <= g_hi[:, 1], 0, 1)  # the core's active_guard
+        follow_lo, follow_hi = g_lo[brackets, active], g_hi[brackets, active]
         with np.errstate(divide="ignore", invalid="ignore"):  # equal guards: inf or NaN,
-            secant = hi - g_hi * width / (g_hi - g_lo)  # outside the bracket, as the core
+            secant = hi - follow_hi * width / (follow_hi - follow_lo)  # outside, as the core
         middle = lo + 0.5 * width  # takes the midpoint for either
         c = np.where((lo < secant) & (secant < hi), secant, middle)
         # kept within lo + margin, hi - margin (the midpoint lies between them; c is a
         # number there, so maximum and minimum are the core's comparisons)
         c = np.minimum(np.maximum(c, lo + margin), hi - margin)
-        pg = exact_matrices(fixed.plants, lanes, patterns, c, ab, spread)[0]
-        x = np.matmul(pg, z)[:, :, 0]  # the core's _propagate(c)
-        crossed, g = fixed.guards(rows, x)
-        # a crossed estimate is the new hi (lo's guard halved if lo stayed twice), any
-        # other the new lo (likewise hi's)
-        g_lo = np.where(crossed, np.where(side == -1.0, g_lo * 0.5, g_lo), g)
-        g_hi = np.where(crossed, g, np.where(side == 1.0, g_hi * 0.5, g_hi))
+        crossed, g, x = estimates.at(open_, c)
+        # a crossed estimate is the new hi (lo's active guard halved if lo stayed twice),
+        # any other the new lo (likewise hi's)
+        halve = crossed & (side == -1.0)
+        g_lo[brackets[halve], active[halve]] *= 0.5
+        halve = ~crossed & (side == 1.0)
+        g_hi[brackets[halve], active[halve]] *= 0.5
+        g_lo = np.where(crossed[:, None], g_lo, g)
+        g_hi = np.where(crossed[:, None], g, g_hi)
         hi = np.where(crossed, c, hi)
         lo = np.where(crossed, lo, c)
-        x_hi = np.where(crossed[:, None], x, x_hi)
+        if x is not None:
+            x_hi = np.where(crossed[:, None], x, x_hi)
         side = np.where(crossed, -1.0, 1.0)
     ends[open_], states[open_] = hi, x_hi
     return ends, states
 
 
-def _bisect_few(fixed: _Fixed, rows: np.ndarray, lo: list[float], hi: list[float],
-                g_lo: list[float], g_hi: list[float], x_hi: np.ndarray
+def _bisect_few(estimates: _Estimates, lo: list[float], hi: list[float],
+                g_lo: list[list[float]], g_hi: list[list[float]], x_hi: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_bisect` of a few brackets, their ends and guard values as plain floats: each
-    lane's estimate and update are the core's own lines, the exponentials of the lanes
-    still open worked out together."""
-    count = len(rows)
-    ends, states = np.array(hi), x_hi.copy()
+    """The iterations of :func:`_bisect` for a few brackets, their ends and guard values
+    as plain floats: each lane's estimate and update are the core's own lines, the guards
+    of the lanes still open worked out together."""
+    count = len(lo)
+    states = x_hi.copy()
     side = [0] * count
     open_ = list(range(count))
-    ab, spread = fixed.mode_matrices()
-    z = fixed.z[rows][:, :, None]
-    lanes, patterns, ab, spread = (fixed.lanes[rows], fixed.patterns[rows], ab[rows],
-                                   spread[rows])
     for _ in range(core._BISECTIONS):
-        where = [i for i, k in enumerate(open_) if hi[k] - lo[k] > core._ROOT_TOL]
-        if len(where) < len(open_):
-            if not where:
-                break
-            rows, lanes, patterns, ab, spread, z = (a[where] for a in (rows, lanes, patterns,
-                                                                        ab, spread, z))
-            open_ = [open_[i] for i in where]
-        estimates = [core.illinois_estimate(lo[k], hi[k], g_lo[k], g_hi[k]) for k in open_]
-        pg = exact_matrices(fixed.plants, lanes, patterns, np.array(estimates), ab, spread)[0]
-        x = np.matmul(pg, z)[:, :, 0]  # the core's _propagate(c)
-        crossed, g = fixed.guards(rows, x)
-        for position, (k, c, hit, value) in enumerate(zip(open_, estimates, crossed.tolist(),
-                                                          g.tolist())):
+        open_ = [k for k in open_ if hi[k] - lo[k] > core._ROOT_TOL]
+        if not open_:
+            break
+        active = [core.active_guard(g_hi[k]) for k in open_]
+        c = [core.illinois_estimate(lo[k], hi[k], g_lo[k][a], g_hi[k][a])
+             for k, a in zip(open_, active)]
+        crossed, g, x = estimates.at(np.array(open_), np.array(c))
+        for position, (k, c_k, a, hit, values) in enumerate(zip(open_, c, active,
+                                                                crossed.tolist(), g.tolist())):
             lo[k], hi[k], g_lo[k], g_hi[k], side[k] = core.illinois_update(
-                lo[k], hi[k], g_lo[k], g_hi[k], side[k], c, value, hit)
-            if hit:
+                lo[k], hi[k], g_lo[k], g_hi[k], side[k], c_k, values, hit, a)
+            if hit and x is not None:
                 states[k] = x[position]
-    ends[:] = hi
-    return ends, states
+    return np.array(hi), states
 
 
 def _bracket_states(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,

@@ -126,6 +126,9 @@ class PlantLanes:
         self._known = np.zeros((2, n, 4), dtype=bool)  # which of the two are worked out
         self._points = np.empty((n, 4, core._SCAN_POINTS + 1, 5, 9))  # over k h / 8
         self._points_known = np.zeros((n, 4, core._SCAN_POINTS + 1), dtype=bool)
+        self._series: np.ndarray | None = None  # (n, 4, 4 * _SERIES_TERMS, 9), when asked
+        self._serves = np.zeros((n, 4), dtype=bool)
+        self._series_known = np.zeros((n, 4), dtype=bool)
         self._z = np.zeros((n, 9, 1))
         self._rows = np.empty((n, 23, 1))
         self.reset()
@@ -250,6 +253,23 @@ class PlantLanes:
             self._points[new] = exact_matrices(self, new[0], new[1], times)[0]
             self._points_known[new] = True
         return self._points[lanes, patterns, points]
+
+    def series(self, lanes: np.ndarray, patterns: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Each lane's guard series in its stuck pattern over half the scan's interval,
+        ``h / (2 _SCAN_POINTS)`` (:func:`flexjoint.fmu.plant.core.guard_series`, the core's
+        ``_series_at``): the terms (L, 4 * _SERIES_TERMS, 9) and whether they serve (L,),
+        worked out once per lane and pattern, for all lanes at once."""
+        if self._series is None:
+            self._series = np.empty((self.n, 4, 4 * core._SERIES_TERMS, 9))
+        missing = np.flatnonzero(~self._series_known[lanes, patterns])
+        if missing.size:
+            new = lanes[missing], patterns[missing]
+            terms, serves = core.guard_series(self.mode_ab[new], self.torque[new[0]],
+                                              self.h / (2 * core._SCAN_POINTS))
+            self._series[new], self._serves[new] = terms, serves
+            self._series_known[new] = True
+        return self._series[lanes, patterns], self._serves[lanes, patterns]
 
     def _kept(self, kind: int, lanes: np.ndarray, patterns: np.ndarray, t: float
               ) -> np.ndarray:
