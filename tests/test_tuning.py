@@ -486,3 +486,31 @@ def test_a_tuning_script_without_the_main_guard_stops_with_the_reason(tmp_path):
                           env={**os.environ, "PYTHONPATH": str(root)})
     assert "refused: a worker process of the tuner died" in done.stdout, done.stderr[-2000:]
     assert 'if __name__ == "__main__":' in done.stdout
+
+
+def test_the_robust_parameter_file_is_the_worst_case_tuning_it_states():
+    """controller_src/robust.toml: each controller's worst-case cost over the 33 plants
+    (nominal and 32 sampled, K and J2 within +-30 %, seed 1) on the three tuning scenarios,
+    requirements held, is the one its header states (the fuzzy PID within the PID's worst
+    RMS deviation, 0.494 %), and the fuzzy PID's worst case is the lower."""
+    from flexjoint.cli.ranges import parse_vary
+    from flexjoint.scenarios.schema import load_scenario
+    from flexjoint.studies.batch_tuning import PopulationCosts
+    from flexjoint.studies.tuning_cases import robust_plants, tuning_cases
+
+    root = Path(__file__).resolve().parents[1]
+    sets = load_parameter_file(root / "controller_src" / "robust.toml")
+    paths = [root / "scenarios" / f"tune_{name}.toml" for name in ("nominal", "noise", "rig")]
+    variations = [parse_vary("plant.K=0.7:1.3"), parse_vary("plant.J2=0.7:1.3")]
+    stated = {"PID": (12.7253, None), "FuzzyPID": (10.4415, 0.494)}
+    costs = {}
+    for controller, (cost, limit) in stated.items():
+        cases = [case for path in paths
+                 for case in tuning_cases(load_scenario(path), controller, True)]
+        plants = robust_plants(variations, cases, 32, 1)
+        names = tuple(BOUNDS[controller])
+        population = PopulationCosts(controller, names, cases, plants,
+                                     noise=NoiseTerms(limit=limit))
+        [costs[controller]] = population([np.array([sets[controller][n] for n in names])])
+        assert costs[controller] == pytest.approx(cost, abs=5e-5), controller
+    assert costs["FuzzyPID"] < 0.85 * costs["PID"]
