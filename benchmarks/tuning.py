@@ -27,7 +27,7 @@ searches' best costs must be equal: checked and printed, exit status 1 if not
 checks it the same way).
 
 Run: ``python benchmarks/tuning.py [--population 20] [--generations 3] [--plants 8]
-[--controller PID --controller FuzzyPID] [--check-nominal]`` (about 11 CPU minutes at the
+[--controller PID --controller FuzzyPID] [--check-nominal]`` (about 7 CPU minutes at the
 defaults, most of them the scalar robust searches).
 """
 
