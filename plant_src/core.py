@@ -592,10 +592,12 @@ class PlantIntegrator:
                 self._scan_cache.clear()
             self._scan_cache[key] = pg
         z = self.z.copy()
+        before = z[:5].copy()
         for k in range(1, _SCAN_POINTS + 1):
             z[:5] = pg @ z
             if self._crossed(z[:5]):
-                return self._bisect((k - 1) * dt, k * dt, span)
+                return self._bisect((k - 1) * dt, k * dt, span, before, z[:5].copy())
+            before = z[:5].copy()
         return None
 
     def _joint_guards(self, x: np.ndarray) -> tuple[list[float], bool]:
@@ -605,7 +607,8 @@ class PlantIntegrator:
         torques = self._torque_z[:, :5] @ x + self._torque_z[:, 5:] @ self.z[5:]
         return self._series_guards([x[_OMEGA[0]], x[_OMEGA[1]], *torques.tolist()])
 
-    def _bisect(self, lo: float, hi: float, span: float) -> float:
+    def _bisect(self, lo: float, hi: float, span: float, x_lo: np.ndarray, x_hi: np.ndarray
+                ) -> float:
         """Shrink [lo, hi] around the first guard crossing; return the crossed end ``hi``.
 
         Illinois (regula falsi, halving the guard value of an end that stays twice) on the
@@ -615,13 +618,12 @@ class PlantIntegrator:
         guard has crossed is the new ``hi``.  The estimate is kept half the tolerance inside
         the bracket: once one end sits at the crossing, the next estimate lands just across
         it and closes the bracket.  An estimate outside the bracket (equal or non-finite
-        guard values) falls back to the midpoint.  The guards at the ends come from the exact solution, at the
-        estimates from its Taylor series (:func:`guard_series`) about the nearer end of the
-        first bracket (at most ``span``, half of it, away) where the mode's series serves
-        that span, else from the exact solution too.
+        guard values) falls back to the midpoint.  ``x_lo`` and ``x_hi`` are the scan's
+        states at the ends (the guards there, and the scan's verdict at ``hi``, are the
+        scan's); the guards at the estimates come from the exact solution's Taylor series
+        (:func:`guard_series`) about the nearer end (at most ``span``, half the bracket,
+        away) where the mode's series serves that span, else from the exact solution.
         """
-        x_lo = self._propagate(lo) if lo > 0.0 else self.z[:5]
-        x_hi = self._propagate(hi)
         g_lo, g_hi = self._joint_guards(x_lo)[0], self._joint_guards(x_hi)[0]
         coefficients = self._series_at(x_lo, x_hi, span)
         ends, side = (lo, hi), 0

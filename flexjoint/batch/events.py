@@ -15,11 +15,9 @@ lane's result is the core's to the bit (``tests/test_batch.py`` holds the two eq
 
 What the core caches, the batch keeps per lane and stuck pattern
 (:class:`~flexjoint.batch.plant.PlantLanes`): the step matrix over ``h``
-(:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS``, the matrices over the
-scan's points ``k h / _SCAN_POINTS`` (the ends of the bracket the root finding starts from
-after the scan of a whole step), the guard series and whether the mode's balancing spreads
-the states (:func:`balance_spreads`), each computed once, for all the lanes that need it at
-once, with the core's operations.  The state at the located event is the core's product at
+(:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS``, the guard series and
+whether the mode's balancing spreads the states (:func:`balance_spreads`), each computed
+once, for all the lanes that need it at once, with the core's operations.  The state at the located event is the core's product at
 the crossed end of its bracket (the one the root finding computed where a mode's series
 does not serve).
 
@@ -529,28 +527,27 @@ def _first_event(group: _Lanes, rows: np.ndarray, t: np.ndarray, h: float,
     x = np.empty((count, 5))
     found = np.flatnonzero(hit.any(axis=1))
     if found.size:
-        k = np.argmax(hit[found], axis=1) + 1
-        out[found], x[found] = _bisect(fixed, found, (k - 1) * dt[found], k * dt[found],
-                                       np.where(whole[found], k, 0))
+        k = np.argmax(hit[found], axis=1)  # the first crossed point, from 0
+        x_hi = points[found, k]
+        x_lo = np.where((k > 0)[:, None], points[found, k - 1], fixed.z[found, :5])
+        out[found], x[found] = _bisect(fixed, found, k * dt[found], (k + 1) * dt[found],
+                                       x_lo, x_hi)
     return out, x
 
 
 def _bisect(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-            point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`_bisect` for each lane's bracket: Illinois on the smallest guard, the estimate
-    kept half the tolerance inside the bracket, the same iterations and arithmetic, until
-    each bracket is below ``_ROOT_TOL``; the crossed ends and the states there (the core's
-    ``_propagate`` of the end, which ``_step_once`` takes).
+            x_lo: np.ndarray, x_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`_bisect` for each lane's bracket: Illinois on the guard of the joint that
+    crossed, the estimate kept half the tolerance inside the bracket, the same iterations
+    and arithmetic, until each bracket is below ``_ROOT_TOL``; the crossed ends and the
+    states there (the core's ``_propagate`` of the end, which ``_step_once`` takes).
 
-    ``rows`` index the lanes of ``fixed``; a lane's ``point`` is ``k`` when its bracket is
-    the scan's ``[(k - 1) h / 8, k h / 8]`` over a whole step (the matrices over its ends
-    are kept, :meth:`~flexjoint.batch.plant.PlantLanes.point_matrices`), 0 otherwise.  The
-    guards at the estimates come from each lane's guard series where it serves, else from
-    the exact solution (:class:`_Estimates`).  The brackets still open are kept together,
-    in order (a lane's values do not depend on which others are open).
+    ``rows`` index the lanes of ``fixed``; ``x_lo`` and ``x_hi`` are the scan's states at
+    the ends.  The guards at the estimates come from each lane's guard series where it
+    serves, else from the exact solution (:class:`_Estimates`).  The brackets still open
+    are kept together, in order (a lane's values do not depend on which others are open).
     """
     count = len(rows)
-    x_lo, x_hi = _bracket_states(fixed, rows, lo, hi, point)
     g_lo = fixed.guards(rows, x_lo)[1]  # (L, 2): each joint's
     g_hi = fixed.guards(rows, x_hi)[1]
     estimates = _Estimates(fixed, rows, lo, hi, x_lo, x_hi)
@@ -702,33 +699,6 @@ def _bisect_few(estimates: _Estimates, lo: list[float], hi: list[float],
             if hit and x is not None:
                 states[k] = x[position]
     return np.array(hi), states
-
-
-def _bracket_states(fixed: _Fixed, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                    point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The states at the ends of each lane's bracket (the core's ``_propagate(lo)``, or its
-    ``z`` where ``lo`` is 0, and ``_propagate(hi)``): the matrices of the scan's points
-    kept, the others worked out together, and all the products at once."""
-    count = len(rows)
-    later = lo > 0.0
-    kept = point > 0
-    times = np.concatenate([lo[later], hi])  # lo where it is not 0, then hi
-    points = np.concatenate([point[later] - 1, point])
-    which = np.concatenate([rows[later], rows])
-    lanes, patterns = fixed.lanes[which], fixed.patterns[which]
-    pg = np.empty((len(times), 5, 9))
-    known = np.concatenate([kept[later], kept])
-    if known.any():
-        pg[known] = fixed.plants.point_matrices(lanes[known], patterns[known], points[known])
-    if not known.all():
-        ab, spread = fixed.mode_matrices()
-        new = ~known
-        pg[new] = exact_matrices(fixed.plants, lanes[new], patterns[new], times[new],
-                                 ab[which[new]], spread[which[new]])[0]
-    x = np.matmul(pg, fixed.z[which][:, :, None])[:, :, 0]
-    x_lo = fixed.z[rows, :5]
-    x_lo[later] = x[:int(later.sum())]
-    return x_lo, x[-count:]
 
 
 def _snap_stopped_joints(group: _Lanes, rows: np.ndarray) -> None:

@@ -124,8 +124,6 @@ class PlantLanes:
         self._steps = np.empty((n, 4, 23, 9))  # each lane's step matrix of each pattern
         self._scans = np.empty((n, 4, 5, 9))  # and its scan matrix over h / _SCAN_POINTS
         self._known = np.zeros((2, n, 4), dtype=bool)  # which of the two are worked out
-        self._points = np.empty((n, 4, core._SCAN_POINTS + 1, 5, 9))  # over k h / 8
-        self._points_known = np.zeros((n, 4, core._SCAN_POINTS + 1), dtype=bool)
         self._series: np.ndarray | None = None  # (n, 4, 4 * _SERIES_TERMS, 9), when asked
         self._serves = np.zeros((n, 4), dtype=bool)
         self._series_known = np.zeros((n, 4), dtype=bool)
@@ -239,20 +237,6 @@ class PlantLanes:
         the core's ``_exact_matrices`` over the scan's interval (its ``_scan_cache``),
         worked out once per lane and pattern, for all lanes at once."""
         return self._kept(1, lanes, patterns, self.h / core._SCAN_POINTS)
-
-    def point_matrices(self, lanes: np.ndarray, patterns: np.ndarray, points: np.ndarray
-                       ) -> np.ndarray:
-        """Each lane's ``[Phi | Gamma]`` over ``k h / _SCAN_POINTS`` (``k`` of ``points``,
-        1 to ``_SCAN_POINTS``) in its stuck pattern (L, 5, 9): the core's ``_exact_matrices``
-        over the ends of the bracket its root finding starts from after the scan of a whole
-        step, worked out once per lane, pattern and point, for all lanes at once."""
-        missing = np.flatnonzero(~self._points_known[lanes, patterns, points])
-        if missing.size:
-            new = lanes[missing], patterns[missing], points[missing]
-            times = points[missing] * (self.h / core._SCAN_POINTS)  # the core's k * dt
-            self._points[new] = exact_matrices(self, new[0], new[1], times)[0]
-            self._points_known[new] = True
-        return self._points[lanes, patterns, points]
 
     def series(self, lanes: np.ndarray, patterns: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
