@@ -46,10 +46,11 @@ from flexjoint.fmu.plant.core import PlantIntegrator, build_model
 
 __all__ = ["GROUP_MIN", "PlantLanes", "finite_sum", "needs_search"]
 
-GROUP_MIN = 2
+GROUP_MIN = 6
 """The fewest lanes whose event steps :func:`~flexjoint.batch.events.step_with_events` takes
-together; a lone one is stepped by its integrator (the same numbers, and for one lane the
-core's scalar step costs no more than a stack of one)."""
+together; fewer are stepped by their integrators one by one (the same numbers: each stage of
+a stacked event step is a few dozen numpy calls whatever the number of lanes, and up to
+about five lanes the core's scalar steps cost no more)."""
 
 _JOINTS = (0, 1)
 
