@@ -393,14 +393,19 @@ class PlantIntegrator:
             return self._discard(before, self._overflow(e_a, tau_d2, whole))
         return True
 
-    def _series_span(self, h: float) -> float:
-        """The span of the guard series over a step of ``h``: half the scan's interval, of
-        the cached step where ``h`` is within a master's jitter of it (as the step matrix
-        takes it), so that the root finding does not depend on the jitter."""
+    def _snapped(self, h: float) -> float:
+        """The cached step where ``h`` is within a master's jitter of it (a master's time
+        arithmetic jitters h by an ulp or so), else ``h``."""
         cached = self._cached_step
         if h != cached and abs(h - cached) <= _SAME_STEP * cached:
-            h = cached
-        return h / (2 * _SCAN_POINTS)
+            return cached
+        return h
+
+    def _series_span(self, h: float) -> float:
+        """The span of the guard series over a step of ``h``: half the scan's interval, of
+        the step as the step matrix takes it (:meth:`_snapped`), so that the root finding
+        does not depend on the jitter."""
+        return self._snapped(h) / (2 * _SCAN_POINTS)
 
     def _step_in_pieces(self, e_a: float, tau_d2: float, h: float) -> bool:
         """:meth:`step` over more than one event span: in equal pieces of at most one."""
@@ -490,9 +495,8 @@ class PlantIntegrator:
         """Rows: z(t) (9: x(t), then the held inputs), omega' at 0 (2), torque at t (2),
         torque' at 0 (2), omega' at t (2), torque' at t (2), torque at 0 (2), omega at 0 (2);
         linear in ``z`` (the offsets are the module's ``_RATE_0`` ... ``_OMEGA_0``)."""
-        cached = self._cached_step
-        if cache and t != cached and abs(t - cached) <= _SAME_STEP * cached:
-            t = cached  # a master's time arithmetic jitters h by an ulp or so
+        if cache:
+            t = self._snapped(t)
         key = (self.modes[0] == 0, self.modes[1] == 0, t)
         q = self._cache.get(key) if cache else None
         if q is None:
@@ -514,11 +518,7 @@ class PlantIntegrator:
 
     def _exact_matrices(self, stuck1: bool, stuck2: bool, t: float) -> tuple[np.ndarray, np.ndarray]:
         """ZOH discretisation of the mode's system over ``t``: ``[Phi | Gamma]`` and ``[A | B]``."""
-        ab = self._ab.copy()
-        for j, stuck in enumerate((stuck1, stuck2)):
-            if stuck:  # a stuck joint keeps its angle and zero speed exactly
-                ab[_THETA[j], :] = 0.0
-                ab[_OMEGA[j], :] = 0.0
+        ab = self._mode_ab(stuck1, stuck2)
         augmented = np.zeros((9, 9))
         augmented[:5, :] = ab
         scaling, spread = self._scaling(stuck1, stuck2, augmented)
@@ -536,6 +536,16 @@ class PlantIntegrator:
                     pg[row, :] = 0.0
                     pg[row, row] = 1.0
         return pg, ab
+
+    def _mode_ab(self, stuck1: bool, stuck2: bool) -> np.ndarray:
+        """The mode's ``[A | B]``: a stuck joint keeps its angle and zero speed exactly (its
+        rows zero)."""
+        ab = self._ab.copy()
+        for j, stuck in enumerate((stuck1, stuck2)):
+            if stuck:
+                ab[_THETA[j], :] = 0.0
+                ab[_OMEGA[j], :] = 0.0
+        return ab
 
     def _scaling(self, stuck1: bool, stuck2: bool, augmented: np.ndarray
                  ) -> tuple[np.ndarray, bool]:
@@ -605,7 +615,7 @@ class PlantIntegrator:
         has crossed: a sliding joint's speed times its direction, a stuck one's friction
         less the torque on it (continuous, below zero once crossed)."""
         torques = self._torque_z[:, :5] @ x + self._torque_z[:, 5:] @ self.z[5:]
-        return self._series_guards([x[_OMEGA[0]], x[_OMEGA[1]], *torques.tolist()])
+        return self._signal_guards([x[_OMEGA[0]], x[_OMEGA[1]], *torques.tolist()])
 
     def _bisect(self, lo: float, hi: float, span: float, x_lo: np.ndarray, x_hi: np.ndarray
                 ) -> float:
@@ -638,7 +648,7 @@ class PlantIntegrator:
                 near = 0 if c - ends[0] <= ends[1] - c else 1
                 values = guard_values(coefficients[near:near + 1],
                                       np.array([(c - ends[near]) / span]))
-                g, crossed = self._series_guards(values[0].tolist())
+                g, crossed = self._signal_guards(values[0].tolist())
             lo, hi, g_lo, g_hi, side = illinois_update(lo, hi, g_lo, g_hi, side, c, g,
                                                        crossed, active)
         return hi
@@ -651,10 +661,7 @@ class PlantIntegrator:
         key = (self.modes[0] == 0, self.modes[1] == 0, span)
         known = self._series_cache.get(key)
         if known is None:
-            ab = self._ab.copy()
-            for j, stuck in enumerate(key[:2]):
-                if stuck:
-                    ab[_THETA[j], :] = ab[_OMEGA[j], :] = 0.0
+            ab = self._mode_ab(key[0], key[1])
             terms, serves = guard_series(ab[None], self._torque_z[None], span)
             known = terms[0], bool(serves[0])
             if len(self._series_cache) > 64:
@@ -667,9 +674,9 @@ class PlantIntegrator:
         z[:5, 0], z[:5, 1] = x_lo, x_hi
         return np.ascontiguousarray((terms @ z).T).reshape(2, 4, _SERIES_TERMS)
 
-    def _series_guards(self, values: list[float]) -> tuple[list[float], bool]:
+    def _signal_guards(self, values: list[float]) -> tuple[list[float], bool]:
         """:meth:`_joint_guards` from the speeds and torques ``values`` (``[omega1, omega2,
-        torque1, torque2]``)."""
+        torque1, torque2]``: at a state, or from the guard series)."""
         guards, crossed = [math.inf, math.inf], False
         for j in self._frictional:
             m = self.modes[j]

@@ -3,23 +3,23 @@
 A step in which a friction guard crosses zero, or comes within reach of it, is where the
 plant core spends its time: :meth:`PlantIntegrator._step_once` scans the step at
 ``_SCAN_POINTS`` points, locates the first crossing by Illinois root finding on the guard
-that crossed (at the bracket's ends from the exact solution, at the iterations from its
-Taylor series, :func:`~flexjoint.fmu.plant.core.guard_series`), moves the state there (the
-exact solution again), decides the modes anew and goes on with the rest of the step.
-:func:`step_with_events` does exactly that for every lane of a batch that needs it at once:
-the same loop, the same scan, the same iterations with the same arithmetic, each lane with
-its own bracket, the matrix exponentials of all lanes in one stacked evaluation
-(:func:`expm_lanes`).  Numpy hands each lane's
-products to the same BLAS and LAPACK routines, with the same shapes, as the core, so each
-lane's result is the core's to the bit (``tests/test_batch.py`` holds the two equal).
+that crossed (the bracket's ends the scan's states, the guards at the iterations from the
+exact solution's Taylor series, :func:`~flexjoint.fmu.plant.core.guard_series`), moves the
+state there (the exact solution), decides the modes anew and goes on with the rest of the
+step.  :func:`step_with_events` does exactly that for every lane of a batch that needs it at
+once: the same loop, the same scan, the same iterations with the same arithmetic, each lane
+with its own bracket, the matrix exponentials of all lanes in one stacked evaluation
+(:func:`expm_lanes`).  Numpy hands each lane's products to the same BLAS and LAPACK
+routines, with the same shapes, as the core, so each lane's result is the core's to the bit
+(``tests/test_batch.py`` holds the two equal).
 
 What the core caches, the batch keeps per lane and stuck pattern
 (:class:`~flexjoint.batch.plant.PlantLanes`): the step matrix over ``h``
 (:func:`step_matrices`), the scan matrix over ``h / _SCAN_POINTS``, the guard series and
 whether the mode's balancing spreads the states (:func:`balance_spreads`), each computed
-once, for all the lanes that need it at once, with the core's operations.  The state at the located event is the core's product at
-the crossed end of its bracket (the one the root finding computed where a mode's series
-does not serve).
+once, for all the lanes that need it at once, with the core's operations.  The state at the
+located event is the core's product at the crossed end of its bracket (the one the root
+finding computed where a mode's series does not serve).
 
 A lane whose step the core would discard (a result that is not finite, more than
 ``_MAX_EVENTS_PER_STEP`` events) is handed back, and its integrator takes the step itself,
@@ -375,7 +375,7 @@ class _Fixed:
 
     def series_guards(self, sub: np.ndarray, values: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-        """The core's ``_series_guards`` of the lanes ``sub``: :meth:`guards` from the
+        """The core's ``_signal_guards`` of the lanes ``sub``: :meth:`guards` from the
         speeds and torques ``values`` (L, 4)."""
         return self._judge(sub, values[:, :2], None if self.all_sliding else values[:, 2:])
 
