@@ -142,3 +142,37 @@ def test_the_effort_is_the_rms_change_of_the_command_the_first_from_rest_left_ou
     m = vibration_metrics(t, np.ones(6), voltage)
     assert m["effort_rms_v"] == pytest.approx(math.sqrt((0 + 16 + 9 + 0) / 4))
     assert m["twist_peak_mrad"] == m["twist_rms_mrad"] == 0.0  # a twist that never moves
+
+
+def _responses() -> tuple[np.ndarray, np.ndarray]:
+    """Times and a stack of responses: ringing steps, one that never rises, one that never
+    settles, one that starts at its setpoint, and noisy ones."""
+    rng = np.random.default_rng(7)
+    t = np.arange(1201) * 0.005
+    rows = []
+    for k in range(12):
+        zeta, wn = rng.uniform(0.1, 1.2), rng.uniform(5.0, 60.0)
+        rows.append(R * (1.0 - np.exp(-zeta * wn * t) * np.cos(wn * math.sqrt(
+            abs(1.0 - zeta ** 2)) * t)) + rng.normal(0.0, (0.0, 0.05)[k % 2], t.size))
+    rows += [np.zeros(t.size), R * (1.0 + 0.1 * np.sin(7.0 * t)), np.full(t.size, R)]
+    return t, np.array(rows)
+
+
+@pytest.mark.parametrize("events", [(None, None), (2.0, None), (1.5, 3.0), (0.0, 0.0)])
+def test_a_stack_of_responses_gets_each_response_s_metrics_to_the_bit(events) -> None:
+    """Stacked (one response per row, as the batch engine measures its lanes), every metric
+    is the single response's, bit for bit, NaN where it is None."""
+    t, ys = _responses()
+    disturbance, noise = events
+    stacked = response_metrics(t, ys, R, disturbance, noise)
+    stacked.update(vibration_metrics(t, ys / R - 1.0, ys * 0.3, disturbance))
+    assert math.isnan(stacked["rise_time_s"][12]) or disturbance == 0.0
+    for row, y in enumerate(ys):
+        one = response_metrics(t, y, R, disturbance, noise)
+        one.update(vibration_metrics(t, y / R - 1.0, y * 0.3, disturbance))
+        assert one.keys() == stacked.keys()
+        for name, value in one.items():
+            got = float(stacked[name][row])
+            assert (value is None and math.isnan(got)) or got == value, (row, name)
+    assert settle_time(t, ys[12], R) is None
+    assert np.isnan(settle_time(t, ys, R)[12]) and settle_time(t, ys, R)[14] == t[0]

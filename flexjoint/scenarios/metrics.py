@@ -9,6 +9,11 @@ The step part of a run is ``[start, first event)`` (the whole run without events
 overshoot, settling and steady-state error are measured there.  After a disturbance (a step
 event or the start of noise) come ``recovery_time_s`` and ``max_deviation_pct``; after the
 start of noise, ``rms_deviation_pct``.
+
+The functions of a response also take a stack of responses at the same times (an array
+``(N, T)``, one response per row, as the batch engine's lanes give them) and then give each
+metric as an array ``(N,)``, NaN where a response's is None: the numbers of ``N`` calls on
+the rows, to the bit (each reduction runs along a row, as along a single response).
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import math
 import numpy as np
 
 __all__ = ["BAND", "METRIC_NAMES", "METRIC_UNITS", "OPEN_LOOP_METRICS", "VIBRATION_METRICS",
-           "disturbance_metrics", "measured_metrics", "metric_unit", "noise_metrics",
+           "Metrics", "disturbance_metrics", "measured_metrics", "metric_unit", "noise_metrics",
            "open_loop_metrics", "response_metrics", "settle_time", "step_metrics",
            "vibration_metrics"]
 
@@ -44,6 +49,10 @@ METRIC_UNITS = {"overshoot_pct": "%", "rise_time_s": "s", "settling_time_s": "s"
                 "final_omega1_rad_s": "rad/s", "final_omega2_rad_s": "rad/s",
                 "ring_frequency_hz": "Hz", "damping_ratio": "1"}
 """The unit of each metric; ``iae``'s is the output's unit times s (see :func:`metric_unit`)."""
+
+Metrics = dict[str, float | None] | dict[str, np.ndarray]
+"""What a metric function gives: numbers (None where a time does not exist) for one response,
+arrays (NaN there) for a stack."""
 
 STEP_METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_pct",
                 "iae")
@@ -105,13 +114,16 @@ def measured_metrics(has_output: bool, disturbance: float | None, noise: float |
     return (*names, *VIBRATION_METRICS)
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, float | None]:
+def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> Metrics:
     """Rise (10-90 %), overshoot, settling (+-2 %) and steady-state error of a step.
 
     Parameters
     ----------
-    t, y : numpy.ndarray
-        Times (s) and response of the step part of the run; ``t[0]`` is the step's time.
+    t : numpy.ndarray
+        Times (s) of the step part of the run; ``t[0]`` is the step's time.
+    y : numpy.ndarray
+        The response at ``t``, or a stack of responses (one per row: see the module
+        docstring).
     r : float
         The setpoint, non-zero.
 
@@ -123,29 +135,35 @@ def step_metrics(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, float | No
         to the last entry into +-2 % of ``r``; None when outside at the end) and
         ``steady_state_error_pct`` (``|r - mean(y)|`` over the last 10 % of the part).
     """
+    responses, one = _stacked(y)
+    return _unstacked(_step_stack(t, responses, r), one)
+
+
+def _step_stack(t: np.ndarray, y: np.ndarray, r: float) -> dict[str, np.ndarray]:
+    """:func:`step_metrics` of the responses ``y`` (N, T), NaN for None."""
     sign = math.copysign(1.0, r)
-    overshoot = max(0.0, float(np.max(sign * (y - r)))) / abs(r) * 100.0
-    low = _first_crossing(t, sign * y, sign * (y[0] + 0.1 * (r - y[0])))
-    high = _first_crossing(t, sign * y, sign * (y[0] + 0.9 * (r - y[0])))
-    rise = high - low if low is not None and high is not None else None
-    entry = settle_time(t, y, r)
-    tail = y[t >= t[0] + 0.9 * (t[-1] - t[0])]
+    overshoot = np.maximum(0.0, np.max(sign * (y - r), axis=1)) / abs(r) * 100.0
+    first = y[:, 0]
+    low = _first_crossings(t, sign * y, sign * (first + 0.1 * (r - first)))
+    high = _first_crossings(t, sign * y, sign * (first + 0.9 * (r - first)))
+    tail = _at(y, t >= t[0] + 0.9 * (t[-1] - t[0]))
     return {
         "overshoot_pct": overshoot,
-        "rise_time_s": rise,
-        "settling_time_s": entry - t[0] if entry is not None else None,
-        "steady_state_error_pct": abs(r - float(np.mean(tail))) / abs(r) * 100.0,
+        "rise_time_s": high - low,
+        "settling_time_s": _settle_stack(t, y, r) - t[0],
+        "steady_state_error_pct": np.abs(r - np.mean(tail, axis=1)) / abs(r) * 100.0,
     }
 
 
-def disturbance_metrics(t: np.ndarray, y: np.ndarray, r: float, t_event: float
-                        ) -> dict[str, float | None]:
+def disturbance_metrics(t: np.ndarray, y: np.ndarray, r: float, t_event: float) -> Metrics:
     """Recovery from a disturbance at ``t_event``, and the largest deviation after it.
 
     Parameters
     ----------
-    t, y : numpy.ndarray
-        Times (s) and response of the whole run.
+    t : numpy.ndarray
+        Times (s) of the whole run.
+    y : numpy.ndarray
+        The response at ``t``, or a stack of responses (one per row).
     r : float
         The setpoint, non-zero.
     t_event : float
@@ -158,21 +176,30 @@ def disturbance_metrics(t: np.ndarray, y: np.ndarray, r: float, t_event: float
         (0 when it never leaves; None when outside at the end); ``max_deviation_pct``: the
         largest ``|y - r|`` from ``t_event`` on.
     """
+    responses, one = _stacked(y)
+    return _unstacked(_disturbance_stack(t, responses, r, t_event), one)
+
+
+def _disturbance_stack(t: np.ndarray, y: np.ndarray, r: float, t_event: float
+                       ) -> dict[str, np.ndarray]:
+    """:func:`disturbance_metrics` of the responses ``y`` (N, T), NaN for None."""
     after = t >= t_event - 1e-9
-    entry = settle_time(t[after], y[after], r)
+    entry = _settle_stack(t[after], _at(y, after), r)
     return {
-        "recovery_time_s": max(0.0, entry - t_event) if entry is not None else None,
-        "max_deviation_pct": float(np.max(np.abs(y[after] - r))) / abs(r) * 100.0,
+        "recovery_time_s": np.maximum(0.0, entry - t_event),  # NaN stays NaN
+        "max_deviation_pct": np.max(np.abs(_at(y, after) - r), axis=1) / abs(r) * 100.0,
     }
 
 
-def noise_metrics(t: np.ndarray, y: np.ndarray, r: float, t_noise: float) -> dict[str, float]:
+def noise_metrics(t: np.ndarray, y: np.ndarray, r: float, t_noise: float) -> Metrics:
     """RMS deviation from the setpoint after noise starts, as a percentage of ``|r|``.
 
     Parameters
     ----------
-    t, y : numpy.ndarray
-        Times (s) and response of the whole run.
+    t : numpy.ndarray
+        Times (s) of the whole run.
+    y : numpy.ndarray
+        The response at ``t``, or a stack of responses (one per row).
     r : float
         The setpoint, non-zero.
     t_noise : float
@@ -183,19 +210,28 @@ def noise_metrics(t: np.ndarray, y: np.ndarray, r: float, t_noise: float) -> dic
     dict
         ``rms_deviation_pct``.
     """
+    responses, one = _stacked(y)
+    return _unstacked(_noise_stack(t, responses, r, t_noise), one)
+
+
+def _noise_stack(t: np.ndarray, y: np.ndarray, r: float, t_noise: float
+                 ) -> dict[str, np.ndarray]:
+    """:func:`noise_metrics` of the responses ``y`` (N, T)."""
     after = t >= t_noise - 1e-9
-    rms = math.sqrt(float(np.mean((y[after] - r) ** 2)))
+    rms = np.sqrt(np.mean((_at(y, after) - r) ** 2, axis=1))
     return {"rms_deviation_pct": rms / abs(r) * 100.0}
 
 
 def response_metrics(t: np.ndarray, y: np.ndarray, r: float, disturbance: float | None = None,
-                     noise: float | None = None) -> dict[str, float | None]:
+                     noise: float | None = None) -> Metrics:
     """Every metric of a run: step part, IAE, and those of its disturbance and noise.
 
     Parameters
     ----------
-    t, y : numpy.ndarray
-        Times (s) and response of the whole run.
+    t : numpy.ndarray
+        Times (s) of the whole run.
+    y : numpy.ndarray
+        The response at ``t``, or a stack of responses (one per row).
     r : float
         The setpoint, non-zero.
     disturbance : float, optional
@@ -210,61 +246,72 @@ def response_metrics(t: np.ndarray, y: np.ndarray, r: float, disturbance: float 
         with a disturbance, ``recovery_time_s`` and ``max_deviation_pct``; with noise,
         ``rms_deviation_pct``.
     """
+    y, one = _stacked(y)
     step_part = t < disturbance - 1e-9 if disturbance is not None else np.ones(len(t), bool)
     if np.count_nonzero(step_part) >= 2:
-        result = step_metrics(t[step_part], y[step_part], r)
+        result = _step_stack(t[step_part], _at(y, step_part), r)
     else:  # the first event comes at the start: there is no step response to measure
-        result = dict.fromkeys(("overshoot_pct", "rise_time_s", "settling_time_s",
-                                "steady_state_error_pct"))
+        result = {name: np.full(len(y), np.nan) for name in STEP_METRICS[:-1]}
     error = np.abs(r - y)
-    result["iae"] = float(np.sum(0.5 * (error[1:] + error[:-1]) * np.diff(t)))
+    result["iae"] = np.sum(0.5 * (error[:, 1:] + error[:, :-1]) * np.diff(t), axis=1)
     if disturbance is not None:
-        result.update(disturbance_metrics(t, y, r, disturbance))
+        result.update(_disturbance_stack(t, y, r, disturbance))
     if noise is not None:
-        result.update(noise_metrics(t, y, r, noise))
-    return result
+        result.update(_noise_stack(t, y, r, noise))
+    return _unstacked(result, one)
 
 
-def settle_time(t: np.ndarray, y: np.ndarray, r: float) -> float | None:
+def settle_time(t: np.ndarray, y: np.ndarray, r: float) -> float | None | np.ndarray:
     """The time of the last entry of ``y`` into +-2 % of ``r`` (None when outside at the end).
 
     Parameters
     ----------
-    t, y : numpy.ndarray
-        Times (s) and response.
+    t : numpy.ndarray
+        Times (s).
+    y : numpy.ndarray
+        The response at ``t``, or a stack of responses (one per row).
     r : float
         The setpoint, non-zero.
 
     Returns
     -------
-    float or None
+    float or None, or ndarray
         ``t[0]`` when ``y`` never leaves the band; the interpolated crossing of the band edge
-        after the last sample outside it; None when the last sample is outside.
+        after the last sample outside it; None when the last sample is outside.  For a stack,
+        one time per response, NaN for None.
     """
+    responses, one = _stacked(y)
+    times = _settle_stack(t, responses, r)
+    return (None if math.isnan(times[0]) else float(times[0])) if one else times
+
+
+def _settle_stack(t: np.ndarray, y: np.ndarray, r: float) -> np.ndarray:
+    """:func:`settle_time` of the responses ``y`` (N, T), NaN for None."""
     deviation = np.abs(y - r) - BAND * abs(r)
-    outside = np.flatnonzero(deviation > 0)
-    if len(outside) == 0:
-        return float(t[0])
-    k = int(outside[-1])
-    if k == len(t) - 1:
-        return None
-    d0, d1 = deviation[k], deviation[k + 1]
-    return float(t[k] + (t[k + 1] - t[k]) * d0 / (d0 - d1))
+    outside = deviation > 0
+    last = outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1)
+    times = np.where(outside.any(axis=1), np.nan, t[0])
+    inside = np.flatnonzero(outside.any(axis=1) & (last < outside.shape[1] - 1))
+    k = last[inside]
+    d0, d1 = deviation[inside, k], deviation[inside, k + 1]
+    times[inside] = t[k] + (t[k + 1] - t[k]) * d0 / (d0 - d1)
+    return times
 
 
-def _first_crossing(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
-    above = np.flatnonzero(y >= level)
-    if len(above) == 0:
-        return None
-    k = int(above[0])
-    if k == 0:
-        return float(t[0])
-    y0, y1 = y[k - 1], y[k]
-    return float(t[k - 1] + (t[k] - t[k - 1]) * (level - y0) / (y1 - y0))
+def _first_crossings(t: np.ndarray, y: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """When each response (a row of ``y``) first reaches its ``level``, interpolated; NaN
+    when it never does."""
+    above = y >= level[:, None]
+    first = np.argmax(above, axis=1)
+    times = np.where(above.any(axis=1), t[0], np.nan)
+    later = np.flatnonzero(first > 0)
+    k = first[later]
+    y0, y1 = y[later, k - 1], y[later, k]
+    times[later] = t[k - 1] + (t[k] - t[k - 1]) * (level[later] - y0) / (y1 - y0)
+    return times
 
 
-def open_loop_metrics(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray
-                      ) -> dict[str, float | None]:
+def open_loop_metrics(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray) -> Metrics:
     """What an open-loop test shows: the final speeds and the ring of joint II on its spring.
 
     The ring is read off the twist rate ``omega1 - omega2`` (it oscillates about zero while
@@ -279,7 +326,7 @@ def open_loop_metrics(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray
     t : ndarray
         Times, s, equally spaced.
     omega1, omega2 : ndarray
-        The speeds of joints I and II, rad/s.
+        The speeds of joints I and II, rad/s (or stacks of them, one run per row).
 
     Returns
     -------
@@ -287,6 +334,16 @@ def open_loop_metrics(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray
         ``final_omega1_rad_s``, ``final_omega2_rad_s``, ``ring_frequency_hz`` and
         ``damping_ratio`` (None when fewer than three maxima ring).
     """
+    if np.ndim(omega1) == 1:
+        return _open_loop(t, omega1, omega2)
+    each = [_open_loop(t, first, second) for first, second in zip(omega1, omega2)]
+    return {name: np.array([np.nan if m[name] is None else m[name] for m in each])
+            for name in OPEN_LOOP_METRICS}
+
+
+def _open_loop(t: np.ndarray, omega1: np.ndarray, omega2: np.ndarray
+               ) -> dict[str, float | None]:
+    """:func:`open_loop_metrics` of one run."""
     times, heights = _maxima(t, omega1 - omega2)
     frequency = zeta = None
     last = np.ones(len(t), dtype=bool) if len(t) == 1 else t >= t[-1]
@@ -313,7 +370,7 @@ def _maxima(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def vibration_metrics(t: np.ndarray, twist: np.ndarray, e_a: np.ndarray,
-                      disturbance: float | None = None) -> dict[str, float]:
+                      disturbance: float | None = None) -> Metrics:
     """The spring's vibration about its steady twist, and the control effort.
 
     Both are measured where :func:`disturbance_metrics` measures (from the first event on,
@@ -327,10 +384,10 @@ def vibration_metrics(t: np.ndarray, twist: np.ndarray, e_a: np.ndarray,
     t : numpy.ndarray
         Times (s), one row per communication point.
     twist : numpy.ndarray
-        The spring's twist ``theta1 - theta2`` (rad).
+        The spring's twist ``theta1 - theta2`` (rad), or a stack of them (one per row).
     e_a : numpy.ndarray
-        The voltage as the master records it (V): row ``k`` held over the step that ended at
-        ``t_k``, row 0 the start value.
+        The voltage as the master records it (V): entry ``k`` held over the step that ended
+        at ``t_k``, entry 0 the start value; stacked as ``twist``.
     disturbance : float, optional
         Time of the first event (a step or the start of noise), s.
 
@@ -342,21 +399,50 @@ def vibration_metrics(t: np.ndarray, twist: np.ndarray, e_a: np.ndarray,
         RMS change of the voltage from one step to the next (V); without an event the first
         command, from rest, is left out.
     """
+    twists, one = _stacked(twist)
+    commands, _ = _stacked(e_a)
     if disturbance is None:
         part = np.ones(len(t), dtype=bool)
-        commands = e_a[1:]
+        commands = commands[:, 1:]
     else:
         part = t >= disturbance - 1e-9
-        commands = e_a[part]
-    values, times = twist[part], t[part]
-    steady = float(np.mean(values[times >= times[0] + 0.9 * (times[-1] - times[0])]))
-    offset = values - steady
-    reached = np.flatnonzero(np.sign(offset) != np.sign(offset[0]))
-    swing = offset if offset[0] == 0.0 else (offset[reached[0]:] if reached.size else
-                                             np.zeros(1))
-    steps = np.diff(commands)
-    return {
-        "twist_peak_mrad": float(np.max(np.abs(swing))) * 1e3,
-        "twist_rms_mrad": math.sqrt(float(np.mean(swing * swing))) * 1e3,
-        "effort_rms_v": math.sqrt(float(np.mean(steps * steps))) if steps.size else 0.0,
-    }
+        commands = _at(commands, part)
+    values, times = _at(twists, part), t[part]
+    steady = np.mean(_at(values, times >= times[0] + 0.9 * (times[-1] - times[0])), axis=1)
+    offset = values - steady[:, None]
+    signs = np.sign(offset)
+    reached = signs != signs[:, :1]
+    # each response's swing: from where it first reaches its steady twist (all of it when
+    # it starts there; none, a swing of 0, when it never gets there)
+    start = np.where(offset[:, 0] == 0.0, 0,
+                     np.where(reached.any(axis=1), np.argmax(reached, axis=1), len(times)))
+    swing = np.where(np.arange(len(times)) >= start[:, None], np.abs(offset), 0.0)
+    squares = offset * offset
+    mean_square = np.array([np.mean(squares[k, first:]) if first < len(times) else 0.0
+                            for k, first in enumerate(start.tolist())])
+    steps = np.diff(commands, axis=1)
+    return _unstacked({
+        "twist_peak_mrad": np.max(swing, axis=1) * 1e3,
+        "twist_rms_mrad": np.sqrt(mean_square) * 1e3,
+        "effort_rms_v": (np.sqrt(np.mean(steps * steps, axis=1)) if steps.shape[1]
+                         else np.zeros(len(steps))),
+    }, one)
+
+
+def _stacked(y: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``y`` as a stack of responses (N, T), and whether it was a single response."""
+    y = np.asarray(y, dtype=float)
+    return (y[None, :], True) if y.ndim == 1 else (y, False)
+
+
+def _at(y: np.ndarray, when: np.ndarray) -> np.ndarray:
+    """The columns ``when`` of the stack ``y``, C-contiguous: a reduction along a row then
+    adds its entries as along a single response (numpy's pairwise sum)."""
+    return np.ascontiguousarray(y[:, when])
+
+
+def _unstacked(values: dict[str, np.ndarray], one: bool) -> Metrics:
+    """The metrics of a stack as given back: numbers (None for NaN) for a single response."""
+    if not one:
+        return values
+    return {name: None if math.isnan(v[0]) else float(v[0]) for name, v in values.items()}

@@ -29,6 +29,7 @@ from flexjoint.fmu.plant.variables import MODEL_NAME as PLANT_MODEL
 from flexjoint.scenarios.checks import FmuInfo, buildable_models, check_against_fmus
 from flexjoint.scenarios.metrics import (
     METRIC_NAMES,
+    Metrics,
     metric_unit,
     open_loop_metrics,
     response_metrics,
@@ -171,8 +172,8 @@ def run_scenario(scenario: Scenario, infos: Mapping[str, Mapping[str, FmuInfo]],
     return results
 
 
-def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray, plant: str | None = None
-                ) -> dict[str, float | None]:
+def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray | Mapping[str, np.ndarray],
+                plant: str | None = None) -> Metrics:
     """The metrics of one run.
 
     Parameters
@@ -181,8 +182,10 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray, plant: str | Non
         The scenario (its setpoint and metrics output).
     run : Run
         The run (its events).
-    rows : numpy.ndarray
-        The run's recorded rows.
+    rows : numpy.ndarray or mapping
+        The run's recorded rows; or its signals by column name (``time`` and the recorded
+        columns), each a stack of many lanes' runs (one per row), measured all at once (see
+        :mod:`flexjoint.scenarios.metrics`).
     plant : str, optional
         The instance of the plant, for a scenario without setpoint and metrics output.
 
@@ -195,16 +198,17 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray, plant: str | Non
         with both speeds of ``plant`` recorded,
         :func:`flexjoint.scenarios.metrics.open_loop_metrics`; else empty.
     """
+    recorded = set(rows.dtype.names) if isinstance(rows, np.ndarray) else set(rows)
     if scenario.metrics_output is not None and scenario.setpoint is not None:
         metrics = response_metrics(rows["time"], rows[scenario.metrics_output],
                                    scenario.setpoint.value, run.first_event(), run.noise_start())
         signals = tuple(f"{plant}.{name}" for name in ("theta1", "theta2", "e_a"))
-        if plant is not None and set(signals) <= set(rows.dtype.names):
+        if plant is not None and set(signals) <= recorded:
             metrics.update(vibration_metrics(rows["time"], rows[signals[0]] - rows[signals[1]],
                                              rows[signals[2]], run.first_event()))
         return metrics
     speeds = (f"{plant}.omega1", f"{plant}.omega2")
-    if plant is None or not set(speeds) <= set(rows.dtype.names):
+    if plant is None or not set(speeds) <= recorded:
         return {}
     return open_loop_metrics(rows["time"], rows[speeds[0]], rows[speeds[1]])
 

@@ -18,14 +18,16 @@ plant, the controller and the encoders alike); the held inputs and the events' s
 :func:`flexjoint.cosim.events.input_schedule` (the master's very noise samples, on the
 controller's speeds and on the encoders' angles too); the voltage of ``steady_state_input``
 from the plant core.
-The recorded rows are laid out as the master's and measured by the runner's
-:func:`~flexjoint.scenarios.runner.run_metrics`.
+The signals the metrics read are recorded as the master records them (its rows, one lane
+per column) and measured by the runner's :func:`~flexjoint.scenarios.runner.run_metrics`,
+all lanes of a batch at once (the numbers of one call per lane).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -53,6 +55,9 @@ __all__ = ["DEFAULT_CHUNK", "ENCODER_MODEL", "LOOP_CONNECTIONS", "LaneResult",
 DEFAULT_CHUNK = 500
 """The most samples of a sweep one batch runs (its records of a 10 s run take some 40 MB)."""
 
+_METRICS_BLOCK = 32
+"""Lanes measured together (one per row): a block's signals stay in the processor's cache."""
+
 PLANT, CONTROLLER = "plant", "controller"
 ENCODER_MODEL = "EncoderSpeed"
 """The model of an instance that measures a joint's speed for the controller (the rig)."""
@@ -65,14 +70,15 @@ _INPUTS = ("plant.e_a", "plant.tau_d2", "controller.omega_ref", "controller.omeg
            "controller.omega1")
 _OUTPUTS = tuple(f"plant.{name}" for name in STATE_NAMES)
 _RECORDED = (*_OUTPUTS, "plant.e_a")
+_MEASURED = tuple(f"{PLANT}.{name}" for name in ("theta1", "theta2", "e_a", "omega1", "omega2"))
+"""What the runner's metrics read besides the metrics output (see
+:func:`flexjoint.scenarios.runner.run_metrics`)."""
 
 
 @dataclass(frozen=True)
 class LaneResult:
-    """One lane's run: its recorded rows (as the master's, the columns the metrics read) and
-    its metrics, or why it stopped (a step its plant discarded)."""
+    """One lane's run: its metrics, or why it stopped (a step its plant discarded)."""
 
-    rows: np.ndarray | None
     metrics: dict[str, float | None]
     error: str | None = None
 
@@ -328,7 +334,8 @@ def run_lanes(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
         if plants is not None:
             plants[key] = loop.plants
     kept = experiment_for(scenario, run, infos).record  # what the master records (None: all)
-    columns = [name for name in _RECORDED if kept is None or name in kept]
+    read = {scenario.metrics_output, *_MEASURED}  # what the metrics may read of it
+    columns = [name for name in _RECORDED if (kept is None or name in kept) and name in read]
     schedules = {}
     for name in _inputs(run):
         if split_name(name)[0] in run.fmus:
@@ -343,24 +350,24 @@ def run_lanes(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
                      record=[split_name(name)[1] for name in columns],
                      e_a_start=_start_of_e_a(run, infos, schedules["plant.e_a"]))
     time = start + h * np.arange(steps + 1)
-    dtype = [("time", np.float64)] + [(name, np.float64) for name in columns]
-    results = []
-    for lane, lane_run in enumerate(runs_of_samples):
-        if lane in batch.discarded:
-            k, instance, reason = batch.discarded[lane]
-            model = infos[instance].model_name
-            what = (f"refused: {reason}" if model == ENCODER_MODEL  # before it steps
-                    else f"discarded: {reason}; the state is unchanged")
-            text = (f"instance '{instance}' refused fmi2DoStep at t = {start + k * h:g} s: "
-                    f"[Error] {model} '{instance}': doStep {what}")
-            results.append(LaneResult(None, {}, (  # the master's and the FMU shell's words
-                f"{scenario.source}: runs.{run.name}: {' '.join(text.split())}")))
-            continue
-        rows = np.empty(steps + 1, dtype=dtype)
-        rows["time"] = time
-        for name in columns:
-            rows[name] = batch.signals[split_name(name)[1]][:, lane]
-        results.append(LaneResult(rows, run_metrics(scenario, lane_run, rows, plant)))
+    results: list[LaneResult | None] = [None] * len(samples)
+    for lane, (k, instance, reason) in batch.discarded.items():
+        model = infos[instance].model_name
+        what = (f"refused: {reason}" if model == ENCODER_MODEL  # before it steps
+                else f"discarded: {reason}; the state is unchanged")
+        text = (f"instance '{instance}' refused fmi2DoStep at t = {start + k * h:g} s: "
+                f"[Error] {model} '{instance}': doStep {what}")
+        results[lane] = LaneResult({}, (  # the master's and the FMU shell's words
+            f"{scenario.source}: runs.{run.name}: {' '.join(text.split())}"))
+    whole = [lane for lane, result in enumerate(results) if result is None]
+    for first in range(0, len(whole), _METRICS_BLOCK):  # the runner's metrics of stacks
+        block = whole[first:first + _METRICS_BLOCK]
+        signals = {name: np.ascontiguousarray(batch.signals[split_name(name)[1]][:, block].T)
+                   for name in columns}
+        stacked = run_metrics(scenario, run, {"time": time, **signals}, plant)
+        for row, lane in enumerate(block):
+            results[lane] = LaneResult({name: None if math.isnan(v := float(values[row]))
+                                        else v for name, values in stacked.items()})
     return results
 
 
