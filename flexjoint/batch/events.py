@@ -572,15 +572,12 @@ class _Estimates:
         self.z = fixed.z[rows][:, :, None]
         self.starts, self.stops = lo.copy(), hi.copy()
         self.span = fixed.plants.h / (2 * core._SCAN_POINTS)
-        terms, self.serves = fixed.plants.series(self.lanes, self.patterns)
+        ends = np.repeat(self.z, 2, axis=2)  # (L, 9, 2): the bracket's ends
+        ends[:, :5, 0], ends[:, :5, 1] = x_lo, x_hi
+        coefficients, self.serves = fixed.plants.series(self.lanes, self.patterns, ends)
         self.all_serve = bool(self.serves.all())
-        self.coefficients = np.empty((len(rows), 2, 4, core._SERIES_TERMS))
-        serving = np.flatnonzero(self.serves)
-        if serving.size:
-            ends = np.repeat(fixed.z[rows[serving]][:, :, None], 2, axis=2)  # (L, 9, 2)
-            ends[:, :5, 0], ends[:, :5, 1] = x_lo[serving], x_hi[serving]
-            self.coefficients[serving] = np.matmul(terms[serving], ends).transpose(
-                0, 2, 1).reshape(len(serving), 2, 4, core._SERIES_TERMS)
+        self.coefficients = coefficients.transpose(0, 2, 1).reshape(
+            len(rows), 2, 4, core._SERIES_TERMS)
         self.ab, self.spread = fixed.mode_matrices()
 
     def at(self, positions: np.ndarray, c: np.ndarray

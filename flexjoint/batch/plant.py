@@ -239,12 +239,14 @@ class PlantLanes:
         worked out once per lane and pattern, for all lanes at once."""
         return self._kept(1, lanes, patterns, self.h / core._SCAN_POINTS)
 
-    def series(self, lanes: np.ndarray, patterns: np.ndarray
+    def series(self, lanes: np.ndarray, patterns: np.ndarray, ends: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
         """Each lane's guard series in its stuck pattern over half the scan's interval,
         ``h / (2 _SCAN_POINTS)`` (:func:`flexjoint.fmu.plant.core.guard_series`, the core's
-        ``_series_at``): the terms (L, 4 * _SERIES_TERMS, 9) and whether they serve (L,),
-        worked out once per lane and pattern, for all lanes at once."""
+        ``_series_at``), applied to its ``ends`` (L, 9, m): the coefficients (L, 4 *
+        _SERIES_TERMS, m) where the series serves (the rest undefined), and whether they
+        serve (L,).  The terms are worked out once per lane and pattern, for all lanes at
+        once, and kept."""
         if self._series is None:
             self._series = np.empty((self.n, 4, 4 * core._SERIES_TERMS, 9))
         missing = np.flatnonzero(~self._series_known[lanes, patterns])
@@ -254,7 +256,12 @@ class PlantLanes:
                                               self.h / (2 * core._SCAN_POINTS))
             self._series[new], self._serves[new] = terms, serves
             self._series_known[new] = True
-        return self._series[lanes, patterns], self._serves[lanes, patterns]
+        serves = self._serves[lanes, patterns]
+        coefficients = np.empty((len(lanes), 4 * core._SERIES_TERMS, ends.shape[2]))
+        for pattern in np.unique(patterns[serves]).tolist():
+            rows = np.flatnonzero(serves & (patterns == pattern))
+            coefficients[rows] = np.matmul(self._series[lanes[rows], pattern], ends[rows])
+        return coefficients, serves
 
     def _kept(self, kind: int, lanes: np.ndarray, patterns: np.ndarray, t: float
               ) -> np.ndarray:
