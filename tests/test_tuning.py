@@ -514,3 +514,46 @@ def test_the_robust_parameter_file_is_the_worst_case_tuning_it_states():
         [costs[controller]] = population([np.array([sets[controller][n] for n in names])])
         assert costs[controller] == pytest.approx(cost, abs=5e-5), controller
     assert costs["FuzzyPID"] < 0.85 * costs["PID"]
+
+
+def _mixed_cases(controller: str) -> list:
+    """Cases of one step run as one batch (a load step; noise, longer) and a rig case, its
+    encoders in the loop, run as another, listed between them."""
+    noise = np.random.default_rng(11).normal(0.0, 0.2, 240)
+    return [TuningCase(REF, 0.8, disturbances=((0.5, -1e-3),)),
+            _rig_case(RIG, controller, 0.7),
+            TuningCase(REF, 1.2, measurement_noise=noise, noise_start=0.6)]
+
+
+@pytest.mark.parametrize(("controller", "plants"), [
+    ("PID", None), ("PID", PLANTS[:2]), ("FuzzyPID", None)])
+def test_cases_batched_together_cost_what_each_costs_alone(controller, plants):
+    """The cases with the same step and sensing share one batch (their lanes side by side,
+    each with its own stop, load steps and noise): every candidate costs, to the bit, the
+    sum of case_cost over the cases in their order (robust: robust_cost)."""
+    from scipy.stats import qmc
+
+    from flexjoint.studies.batch_tuning import PopulationCosts
+
+    cases = _mixed_cases(controller)
+    names = list(BOUNDS[controller])
+    bounds = np.array([BOUNDS[controller][n] for n in names])
+    vectors = bounds[:, 0] + qmc.LatinHypercube(d=len(names), seed=6).random(5) * (
+        bounds[:, 1] - bounds[:, 0])
+    costs = PopulationCosts(controller, names, cases, plants)
+    assert costs._groups == [(0, 2), (1,)]
+    for vector, cost in zip(vectors, costs(vectors), strict=True):
+        params = dict(zip(names, vector.tolist()))
+        expected = (sum(case_cost(controller, params, case) for case in cases)
+                    if plants is None else robust_cost(controller, params, cases, plants))
+        assert cost == expected
+
+
+def test_the_batch_search_over_cases_batched_together_is_the_scalar_search():
+    """Trials stopped early while several cases run as one batch (a case's lanes stop at
+    its end, its cost then known whole): the scalar loop's search, to the bit."""
+    cases = _mixed_cases("PID")
+    batch = tune("PID", cases, population=8, maxiter=3, seed=5)
+    params, cost = _scalar_search("PID", cases, 8, 3, 5)
+    assert batch.cost == cost
+    assert {n: batch.params[n] for n in params} == params

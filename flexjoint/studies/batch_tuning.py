@@ -89,7 +89,7 @@ class PopulationCosts:
         self.held = self.plants is not None and any(case.limits for case in cases)
         self.percentile = percentile
         self.noise = noise or NoiseTerms()
-        self._lanes: dict[tuple[int, int], PlantLanes] = {}  # (case, candidates) -> plants
+        self._lanes: dict[tuple[tuple[int, ...], int], PlantLanes] = {}  # (cases, candidates)
 
     def __call__(self, vectors: Iterable[np.ndarray], parents: np.ndarray | None = None
                  ) -> list[float]:
@@ -103,13 +103,19 @@ class PopulationCosts:
         candidates = [dict(zip(self.names, np.asarray(v, dtype=float).tolist()))
                       for v in vectors]
         plants = self.plants or ({},)
-        costs = np.zeros((len(candidates), len(plants)))
-        penalties = np.zeros(len(candidates))
-        for number, case in enumerate(self.cases):
-            case_costs, case_penalties = self._case_costs(number, case, candidates, plants,
-                                                          (costs, penalties), parents)
-            costs += case_costs
-            penalties += case_penalties
+        shape = (len(candidates), len(plants))
+        case_costs: dict[int, np.ndarray] = {}
+        case_penalties: dict[int, np.ndarray] = {}
+        for group in self._groups:
+            known = (sum(case_costs.values(), np.zeros(shape)),
+                     sum(case_penalties.values(), np.zeros(len(candidates))))
+            for number, (group_costs, penalties) in zip(group, self._group_costs(
+                    group, candidates, plants, known, parents)):
+                case_costs[number], case_penalties[number] = group_costs, penalties
+        costs, penalties = np.zeros(shape), np.zeros(len(candidates))
+        for number in range(len(self.cases)):  # summed in the cases' order
+            costs += case_costs[number]
+            penalties += case_penalties[number]
         return [self._candidate(row, penalty) for row, penalty in zip(costs, penalties)]
 
     def _candidate(self, row: np.ndarray, penalty: float = 0.0) -> float:
@@ -121,56 +127,121 @@ class PopulationCosts:
             return math.inf
         return float(np.percentile(row, self.percentile)) + float(penalty)
 
-    def _case_costs(self, number: int, case: TuningCase, candidates: list[dict[str, float]],
-                    plants: Sequence[Mapping[str, float]],
-                    before: tuple[np.ndarray, np.ndarray], parents: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """Each lane's cost of one case, (candidates, plants) (``inf`` where stopped), and
-        each candidate's penalty at the nominal plant (robust with limits; else 0)."""
-        steps = round(case.stop_time / case.h)
-        key = (number, len(candidates))
+    def _group_costs(self, group: tuple[int, ...], candidates: list[dict[str, float]],
+                     plants: Sequence[Mapping[str, float]],
+                     known: tuple[np.ndarray, np.ndarray], parents: np.ndarray | None
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each case's lane costs (candidates, plants) (``inf`` where stopped) and each
+        candidate's penalty at the nominal plant (robust with limits; else 0), for the cases
+        ``group`` run as one batch: case by case, ``candidates x plants`` lanes each.
+        ``known`` is what the candidates' other cases already cost (and their penalties)."""
+        cases = [self.cases[number] for number in group]
+        lanes = _GroupLanes(cases, len(candidates) * len(plants))
+        key = (group, len(candidates))
         if key not in self._lanes:
-            lanes = [{**case.plant_params, **plant} for _ in candidates for plant in plants]
-            self._lanes[key] = PlantLanes(lanes, case.h)
-        lane_plants = self._lanes[key]
+            self._lanes[key] = PlantLanes([{**case.plant_params, **plant} for case in cases
+                                           for _ in candidates for plant in plants],
+                                          cases[0].h)
         params = [{**FIXED, **case.controller_params, **candidate}
-                  for candidate in candidates for _ in plants]
-        tau = np.zeros(steps)
-        for when, value in sorted(case.disturbances):
-            tau[first_step_at(when, 0.0, case.h):] = value
-        noise = None
-        if case.measurement_noise is not None:
-            noise = np.asarray(case.measurement_noise, dtype=float)[:steps]
-        count = len(candidates) * len(plants)
-        time = np.arange(steps + 1) * case.h
-        charged = dataclasses.replace(case, limits=()) if self.held else case
-        nominal = slice(0, count, len(plants))  # each candidate's first plant
-        stop = None
-        if parents is not None:
-            def stop(rows: int, signals: dict[str, np.ndarray]) -> np.ndarray:
-                speeds = signals["omega2"][:rows, :count]
-                floors = response_cost_floor(charged, time[:rows], speeds, self.noise)
-                floors = floors.reshape(before[0].shape) + before[0]
-                penalties = before[1]
-                if self.held:
-                    penalties = penalties + limit_penalty_floor(case, time[:rows],
-                                                                speeds[:, nominal])
-                hopeless = np.array([self._candidate(row, penalty) for row, penalty
-                                     in zip(floors, penalties)]) > parents
-                return np.repeat(hopeless, len(plants))
+                  for case in cases for candidate in candidates for _ in plants]
+        charged = [dataclasses.replace(case, limits=()) if self.held else case
+                   for case in cases]
+        time = np.arange(lanes.steps + 1) * cases[0].h
+        count, width = lanes.count, len(plants)
 
-        encoders = {speed: [encoder] * count for speed, encoder in (case.sensing or {}).items()}
-        run = BatchLoop(self.controller, params, lane_plants, case.h, encoders).run(
-            steps, omega_ref=case.omega_ref, tau_d2=tau, noise_omega2=noise,
-            record=("omega2",), stop=stop, every=STOP_EVERY)
-        speeds = run.signals["omega2"]
-        costs = [response_cost(charged, run.time, speeds[:, lane], self.noise)
-                 for lane in range(count)]
-        penalties = np.zeros(len(candidates))
-        if self.held:
-            penalties = np.array([limit_penalty(case, run.time, speeds[:, lane])
-                                  for lane in range(0, count, len(plants))])
-        return np.array(costs).reshape(len(candidates), len(plants)), penalties
+        finished: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # a case's costs, once run
+        halted = np.zeros(count * len(cases), dtype=bool)  # stopped before their case ended
+
+        def stop(rows: int, signals: dict[str, np.ndarray]) -> np.ndarray:
+            ended = lanes.ended(rows)
+            if parents is None:
+                return ended
+            floors, penalties = known[0].copy(), known[1].copy()
+            for k, case in enumerate(cases):
+                if rows >= lanes.rows[k]:  # its whole cost is known
+                    if k not in finished:
+                        finished[k] = case_costs(k, signals["omega2"], halted)
+                    floors += finished[k][0]
+                    penalties += finished[k][1]
+                    continue
+                speeds = signals["omega2"][:rows, k * count:(k + 1) * count]
+                floors += response_cost_floor(charged[k], time[:rows], speeds,
+                                              self.noise).reshape(floors.shape)
+                if self.held:
+                    penalties += limit_penalty_floor(case, time[:rows], speeds[:, ::width])
+            hopeless = np.array([self._candidate(row, penalty) for row, penalty
+                                 in zip(floors, penalties)]) > parents
+            hopeless = np.tile(np.repeat(hopeless, width), len(cases)) & ~ended
+            halted[hopeless] = True
+            return ended | hopeless
+
+        def case_costs(k: int, recorded: np.ndarray, stopped: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+            """Case ``k``'s lane costs and penalties from its recorded speeds (a lane
+            ``stopped`` before its case ended: ``inf``, as its rows there are not its)."""
+            rows, first = lanes.rows[k], k * count
+            speeds = recorded[:rows, first:first + count]
+            lost = np.zeros(count, dtype=bool) if stopped is None else \
+                stopped[first:first + count]
+            costs = [math.inf if lost[lane] else
+                     response_cost(charged[k], time[:rows], speeds[:, lane], self.noise)
+                     for lane in range(count)]
+            penalties = np.zeros(len(candidates))
+            if self.held:
+                penalties = np.array([math.inf if lost[lane] else
+                                      limit_penalty(cases[k], time[:rows], speeds[:, lane])
+                                      for lane in range(0, count, width)])
+            return np.array(costs).reshape(len(candidates), width), penalties
+
+        encoders = {speed: [encoder] * (count * len(cases))
+                    for speed, encoder in (cases[0].sensing or {}).items()}
+        run = BatchLoop(self.controller, params, self._lanes[key], cases[0].h, encoders).run(
+            lanes.steps, omega_ref=lanes.setpoints, tau_d2=lanes.loads,
+            noise_omega2=lanes.noise, record=("omega2",), stop=stop, every=STOP_EVERY)
+        return [finished.get(k) or case_costs(k, run.signals["omega2"])
+                for k in range(len(cases))]
+
+    @property
+    def _groups(self) -> list[tuple[int, ...]]:
+        """The cases run as one batch (by their number): those with the same step and the
+        same sensing, in the cases' order."""
+        groups: dict[tuple, list[int]] = {}
+        for number, case in enumerate(self.cases):
+            sensing = tuple(sorted((speed, tuple(sorted(encoder.items())))
+                                   for speed, encoder in (case.sensing or {}).items()))
+            groups.setdefault((case.h, sensing), []).append(number)
+        return [tuple(numbers) for numbers in groups.values()]
+
+
+class _GroupLanes:
+    """The input schedules of cases run as one batch, ``count`` lanes each, one after the
+    other: each case's setpoint, load steps and noise in its lanes' columns, the rows of the
+    longest case.  A case without noise adds ``-0.0`` to the speed its lanes' controller sees
+    (every number plus -0.0 is itself), so each lane runs as its case alone."""
+
+    def __init__(self, cases: Sequence[TuningCase], count: int) -> None:
+        self.count = count
+        self.rows = [round(case.stop_time / case.h) + 1 for case in cases]
+        self.steps = max(self.rows) - 1
+        columns = len(cases) * count
+        self.setpoints = np.broadcast_to(
+            np.repeat([case.omega_ref for case in cases], count), (self.steps, columns))
+        self.loads = np.zeros((self.steps, len(cases)))
+        noise = np.full((self.steps, len(cases)), -0.0)
+        for k, case in enumerate(cases):
+            for when, value in sorted(case.disturbances):
+                self.loads[first_step_at(when, 0.0, case.h):self.rows[k] - 1, k] = value
+            if case.measurement_noise is not None:
+                values = np.asarray(case.measurement_noise, dtype=float)[:self.rows[k] - 1]
+                noise[:len(values), k] = values
+        self.loads = np.repeat(self.loads, count, axis=1)
+        self.noise = None if all(case.measurement_noise is None for case in cases) else \
+            np.repeat(noise, count, axis=1)
+        self._ends = np.repeat(self.rows, count)
+
+    def ended(self, rows: int) -> np.ndarray:
+        """The lanes whose case has all its rows once ``rows`` are recorded."""
+        return self._ends <= rows
 
 
 class PopulationMap:
