@@ -16,7 +16,11 @@ Prints, measured in the same run:
   batch engine runs ``--chunk`` samples per batch, by default what ``flexjoint sweep
   --workers 1`` runs (the samples, at most ``DEFAULT_CHUNK``);
 * the wall time of a sweep of Fig. 9a over 10,000 plants on the batch engine with the
-  default pool (one worker per core; target under 5 minutes on 2 cores).
+  default pool (one worker per core; target under 5 minutes on 2 cores);
+* what bounds the ratio: the CPU time per step of a batch without friction (so without a
+  stick-slip event) of 2 lanes (what a step costs whatever the lanes) and of
+  ``DEFAULT_CHUNK`` lanes (each the best of five runs), per controller, against the FMU
+  engine's CPU time per step of a run in the Fig. 9a sweep.
 
 Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]
 [--chunk N]``.
@@ -101,6 +105,26 @@ def lane_errors() -> dict[tuple[str, str], list[float]]:
     return out
 
 
+def event_free_costs(lanes: int, steps: int = 1000) -> dict[str, tuple[float, float]]:
+    """Controller -> CPU microseconds per step of a batch of 2 and of ``lanes`` lanes
+    without friction (K spread over +-30 %), the shipped gains, the best of five runs."""
+    costs = {}
+    for controller, shipped in TUNED.items():
+        per_step = []
+        for count in (2, lanes):
+            plants = [{"f1": 0.0, "f2": 0.0, "K": 0.00183 * (0.7 + 0.6 * k / count)}
+                      for k in range(count)]
+            loop = BatchLoop(controller, [shipped] * count, plants, H)
+            best = math.inf
+            for _ in range(5):
+                start = time.process_time()
+                loop.run(steps, omega_ref=REF, record=("omega2", "theta1", "theta2", "e_a"))
+                best = min(best, time.process_time() - start)
+            per_step.append(1e6 * best / steps)
+        costs[controller] = (per_step[0], per_step[1])
+    return costs
+
+
 def plan_for(name: str, samples: int, engine: str, chunk: int | None = None):
     """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``, the batch
     engine's samples ``chunk`` per batch (default: as the sweep shares them out, at most
@@ -152,8 +176,12 @@ def main() -> None:
         print(f"{name:30s} " + " ".join(f"{values[lane]:11.1e}" for values in errors.values()))
     worst = max(max(values) for values in errors.values())
     print(f"worst {worst:.1e} rad/s (target <= 1e-9)\n")
+    fmu_step = {}
     for name in SCENARIOS:
-        fmu_rate, fmu_cpu, fmu_wall = cpu_rate(plan_for(name, args.fmu_samples, "fmu"))
+        fmu_plan = plan_for(name, args.fmu_samples, "fmu")
+        fmu_rate, fmu_cpu, fmu_wall = cpu_rate(fmu_plan)
+        steps = len(fmu_plan.scenario.runs) * round(fmu_plan.scenario.stop_time / H)
+        fmu_step[name] = 1e6 / (fmu_rate * steps)  # CPU microseconds per step of a run
         batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch",
                                                               chunk))
         print(f"{name}, one worker each: FMU engine {fmu_rate:6.2f} samples per CPU second "
@@ -161,6 +189,16 @@ def main() -> None:
               f"engine {batch_rate:6.1f} ({args.samples} in {batch_cpu:.1f} s CPU, "
               f"{batch_wall:.1f} s wall, {chunk} per batch): ratio "
               f"{batch_rate / fmu_rate:5.1f} (target >= 50)")
+    lanes = DEFAULT_CHUNK
+    costs = event_free_costs(lanes)
+    print("\nwithout stick-slip events (no friction), CPU microseconds per step:")
+    for controller, (few, many) in costs.items():
+        print(f"  {controller:8s} 2 lanes {few:6.1f}, {lanes} lanes {many:6.1f} "
+              f"({many / lanes:.3f} per lane-step)")
+    per_lane = 0.5 * sum(many for _, many in costs.values()) / lanes
+    print(f"  the FMU engine, fig9a (both runs closed loops): {fmu_step['fig9a']:.1f} per step; "
+          f"an event-free batch of both controllers {fmu_step['fig9a'] / per_lane:.0f} times "
+          "faster, the most the batch engine can be")
     if args.study:
         plan = plan_for("fig9a", args.study, "batch", args.chunk)
         _, seconds = rate(plan, 0)
