@@ -20,7 +20,9 @@ Prints, measured in the same run:
 * what bounds the ratio: the CPU time per step of a batch without friction (so without a
   stick-slip event) of 2 lanes (what a step costs whatever the lanes) and of
   ``DEFAULT_CHUNK`` lanes (each the best of five runs), per controller, against the FMU
-  engine's CPU time per step of a run in the Fig. 9a sweep.
+  engine's CPU time per step of a run in the Fig. 9a sweep; and Fig. 9a's run on as many
+  plants, its steps with stick-slip events per lane and its CPU time with and without
+  friction.
 
 Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]
 [--chunk N]``.
@@ -125,6 +127,33 @@ def event_free_costs(lanes: int, steps: int = 1000) -> dict[str, tuple[float, fl
     return costs
 
 
+def event_share(lanes: int) -> dict[str, tuple[float, float, float]]:
+    """Controller -> the lane-steps with stick-slip events per lane-run of Fig. 9a's run
+    (5 s, the load step at 2 s) on ``lanes`` plants with K and J2 within +-30 %, its CPU
+    seconds, and the CPU seconds of the same run without friction (no events)."""
+    rng = np.random.default_rng(1)
+    factors = rng.uniform(0.7, 1.3, (lanes, 2))
+    plants = [{"K": 0.00183 * k, "J2": 2e-5 * j} for k, j in factors]
+    steps = round(5.0 / H)
+    tau = np.zeros(steps)
+    tau[round(2.0 / H):] = -1e-3
+    shares = {}
+    for controller, shipped in TUNED.items():
+        seconds = []
+        for friction in (None, 0.0):
+            lane_plants = plants if friction is None else [
+                {**p, "f1": friction, "f2": friction} for p in plants]
+            loop = BatchLoop(controller, [shipped] * lanes, lane_plants, H)
+            start = time.process_time()
+            loop.run(steps, omega_ref=REF, tau_d2=tau,
+                     record=("omega2", "theta1", "theta2", "e_a"))
+            seconds.append(time.process_time() - start)
+            if friction is None:
+                events = sum(loop.plants.event_steps) / lanes
+        shares[controller] = (events, *seconds)
+    return shares
+
+
 def plan_for(name: str, samples: int, engine: str, chunk: int | None = None):
     """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``, the batch
     engine's samples ``chunk`` per batch (default: as the sweep shares them out, at most
@@ -196,6 +225,10 @@ def main() -> None:
         print(f"  {controller:8s} 2 lanes {few:6.1f}, {lanes} lanes {many:6.1f} "
               f"({many / lanes:.3f} per lane-step)")
     per_lane = 0.5 * sum(many for _, many in costs.values()) / lanes
+    for controller, (events, with_events, without) in event_share(lanes).items():
+        print(f"  {controller:8s} Fig. 9a's run on {lanes} plants: {events:.1f} steps with "
+              f"events per lane, {with_events:.2f} s CPU, {without:.2f} s without friction: "
+              f"the events {100 * (1 - without / with_events):.0f} % of it")
     print(f"  the FMU engine, fig9a (both runs closed loops): {fmu_step['fig9a']:.1f} per step; "
           f"an event-free batch of both controllers {fmu_step['fig9a'] / per_lane:.0f} times "
           "faster, the most the batch engine can be")
