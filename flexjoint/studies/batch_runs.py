@@ -20,7 +20,7 @@ controller's speeds and on the encoders' angles too); the voltage of ``steady_st
 from the plant core.
 The signals the metrics read are recorded as the master records them (its rows, one lane
 per column) and measured by the runner's :func:`~flexjoint.scenarios.runner.run_metrics`,
-all lanes of a batch at once (the numbers of one call per lane).
+a block of lanes at once (each lane's numbers those of a call on its rows alone).
 """
 
 from __future__ import annotations

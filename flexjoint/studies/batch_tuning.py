@@ -1,8 +1,9 @@
 """The tuner's cost for a whole population at once, on the batch engine.
 
 Differential evolution with deferred updating evaluates a generation's candidates together:
-:class:`PopulationCosts` runs each tuning case as one batch (:mod:`flexjoint.batch`) of
-``candidates x plants`` lanes and charges every lane the documented cost
+:class:`PopulationCosts` runs the tuning cases as batches (:mod:`flexjoint.batch`) of
+``candidates x plants`` lanes per case, the cases with the same step and sensing in one batch
+(each lane stops at its own case's end), and charges every lane the documented cost
 (:func:`flexjoint.studies.tuning.response_cost`, the cost of
 :func:`~flexjoint.studies.tuning.case_cost` on the same rows), summed over the cases and,
 for robust tuning, taken as the percentile over the plants (infinite when a plant's response
@@ -133,73 +134,15 @@ class PopulationCosts:
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Each case's lane costs (candidates, plants) (``inf`` where stopped) and each
         candidate's penalty at the nominal plant (robust with limits; else 0), for the cases
-        ``group`` run as one batch: case by case, ``candidates x plants`` lanes each.
-        ``known`` is what the candidates' other cases already cost (and their penalties)."""
+        ``group`` run as one batch (:class:`_GroupRun`)."""
         cases = [self.cases[number] for number in group]
-        lanes = _GroupLanes(cases, len(candidates) * len(plants))
         key = (group, len(candidates))
         if key not in self._lanes:
             self._lanes[key] = PlantLanes([{**case.plant_params, **plant} for case in cases
                                            for _ in candidates for plant in plants],
                                           cases[0].h)
-        params = [{**FIXED, **case.controller_params, **candidate}
-                  for case in cases for candidate in candidates for _ in plants]
-        charged = [dataclasses.replace(case, limits=()) if self.held else case
-                   for case in cases]
-        time = np.arange(lanes.steps + 1) * cases[0].h
-        count, width = lanes.count, len(plants)
-
-        finished: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # a case's costs, once run
-        halted = np.zeros(count * len(cases), dtype=bool)  # stopped before their case ended
-
-        def stop(rows: int, signals: dict[str, np.ndarray]) -> np.ndarray:
-            ended = lanes.ended(rows)
-            if parents is None:
-                return ended
-            floors, penalties = known[0].copy(), known[1].copy()
-            for k, case in enumerate(cases):
-                if rows >= lanes.rows[k]:  # its whole cost is known
-                    if k not in finished:
-                        finished[k] = case_costs(k, signals["omega2"], halted)
-                    floors += finished[k][0]
-                    penalties += finished[k][1]
-                    continue
-                speeds = signals["omega2"][:rows, k * count:(k + 1) * count]
-                floors += response_cost_floor(charged[k], time[:rows], speeds,
-                                              self.noise).reshape(floors.shape)
-                if self.held:
-                    penalties += limit_penalty_floor(case, time[:rows], speeds[:, ::width])
-            hopeless = np.array([self._candidate(row, penalty) for row, penalty
-                                 in zip(floors, penalties)]) > parents
-            hopeless = np.tile(np.repeat(hopeless, width), len(cases)) & ~ended
-            halted[hopeless] = True
-            return ended | hopeless
-
-        def case_costs(k: int, recorded: np.ndarray, stopped: np.ndarray | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
-            """Case ``k``'s lane costs and penalties from its recorded speeds (a lane
-            ``stopped`` before its case ended: ``inf``, as its rows there are not its)."""
-            rows, first = lanes.rows[k], k * count
-            speeds = recorded[:rows, first:first + count]
-            lost = np.zeros(count, dtype=bool) if stopped is None else \
-                stopped[first:first + count]
-            costs = [math.inf if lost[lane] else
-                     response_cost(charged[k], time[:rows], speeds[:, lane], self.noise)
-                     for lane in range(count)]
-            penalties = np.zeros(len(candidates))
-            if self.held:
-                penalties = np.array([math.inf if lost[lane] else
-                                      limit_penalty(cases[k], time[:rows], speeds[:, lane])
-                                      for lane in range(0, count, width)])
-            return np.array(costs).reshape(len(candidates), width), penalties
-
-        encoders = {speed: [encoder] * (count * len(cases))
-                    for speed, encoder in (cases[0].sensing or {}).items()}
-        run = BatchLoop(self.controller, params, self._lanes[key], cases[0].h, encoders).run(
-            lanes.steps, omega_ref=lanes.setpoints, tau_d2=lanes.loads,
-            noise_omega2=lanes.noise, record=("omega2",), stop=stop, every=STOP_EVERY)
-        return [finished.get(k) or case_costs(k, run.signals["omega2"])
-                for k in range(len(cases))]
+        return _GroupRun(self, cases, len(candidates), len(plants), known, parents).run(
+            self._lanes[key], candidates)
 
     @property
     def _groups(self) -> list[tuple[int, ...]]:
@@ -211,6 +154,97 @@ class PopulationCosts:
                                    for speed, encoder in (case.sensing or {}).items()))
             groups.setdefault((case.h, sensing), []).append(number)
         return [tuple(numbers) for numbers in groups.values()]
+
+
+class _GroupRun:
+    """One batch of cases with the same step and sensing, ``candidates x plants`` lanes per
+    case, case after case: the inputs of :class:`_GroupLanes`, each lane stopped at its
+    case's end, and (with ``parents``) every lane of a candidate stopped once its cost is
+    certain to exceed its parent's: the cost ``known`` of its other cases, the whole cost of
+    the cases of the batch already ended, the floor of the others so far."""
+
+    def __init__(self, costs: PopulationCosts, cases: Sequence[TuningCase], candidates: int,
+                 plants: int, known: tuple[np.ndarray, np.ndarray],
+                 parents: np.ndarray | None) -> None:
+        self.costs, self.cases = costs, list(cases)
+        self.candidates, self.plants = candidates, plants
+        self.known, self.parents = known, parents
+        self.inputs = _GroupLanes(cases, candidates * plants)
+        self.count = candidates * plants
+        self.charged = [dataclasses.replace(case, limits=()) if costs.held else case
+                        for case in cases]
+        self.time = np.arange(self.inputs.steps + 1) * cases[0].h
+        self.finished: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # once a case ended
+        self.halted = np.zeros(self.count * len(cases), dtype=bool)  # before their case ended
+
+    def run(self, lane_plants: PlantLanes, candidates: Sequence[Mapping[str, float]]
+            ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each case's lane costs and penalties (see :meth:`case_costs`)."""
+        params = [{**FIXED, **case.controller_params, **candidate}
+                  for case in self.cases for candidate in candidates
+                  for _ in range(self.plants)]
+        encoders = {speed: [encoder] * len(params)
+                    for speed, encoder in (self.cases[0].sensing or {}).items()}
+        run = BatchLoop(self.costs.controller, params, lane_plants, self.cases[0].h,
+                        encoders).run(
+            self.inputs.steps, omega_ref=self.inputs.setpoints, tau_d2=self.inputs.loads,
+            noise_omega2=self.inputs.noise, record=("omega2",), stop=self.stop,
+            every=STOP_EVERY)
+        return [self.finished.get(k) or self.case_costs(k, run.signals["omega2"])
+                for k in range(len(self.cases))]
+
+    def stop(self, rows: int, signals: dict[str, np.ndarray]) -> np.ndarray:
+        """The lanes to stop once ``rows`` are recorded: those whose case has ended, and
+        every lane of a candidate that cannot beat its parent."""
+        ended = self.inputs.ended(rows)
+        if self.parents is None:
+            return ended
+        floors, penalties = self.known[0].copy(), self.known[1].copy()
+        for k in range(len(self.cases)):
+            cost, penalty = self._so_far(k, rows, signals["omega2"])
+            floors += cost
+            penalties += penalty
+        hopeless = np.array([self.costs._candidate(row, penalty) for row, penalty
+                             in zip(floors, penalties)]) > self.parents
+        hopeless = np.tile(np.repeat(hopeless, self.plants), len(self.cases)) & ~ended
+        self.halted[hopeless] = True
+        return ended | hopeless
+
+    def _so_far(self, k: int, rows: int, recorded: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray | float]:
+        """Case ``k``'s lane costs (candidates, plants) and penalties once ``rows`` are
+        recorded: whole once it has ended, else their floors."""
+        if rows >= self.inputs.rows[k]:
+            if k not in self.finished:
+                self.finished[k] = self.case_costs(k, recorded, self.halted)
+            return self.finished[k]
+        case = self.cases[k]
+        speeds = recorded[:rows, k * self.count:(k + 1) * self.count]
+        floors = response_cost_floor(self.charged[k], self.time[:rows], speeds,
+                                     self.costs.noise).reshape(self.candidates, self.plants)
+        penalties = (limit_penalty_floor(case, self.time[:rows], speeds[:, ::self.plants])
+                     if self.costs.held else 0.0)
+        return floors, penalties
+
+    def case_costs(self, k: int, recorded: np.ndarray, stopped: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Case ``k``'s lane costs (candidates, plants) and its penalties at the nominal
+        plant from its recorded speeds (a lane ``stopped`` before its case ended: ``inf``,
+        its rows there not its own)."""
+        rows, first = self.inputs.rows[k], k * self.count
+        speeds = recorded[:rows, first:first + self.count]
+        lost = (np.zeros(self.count, dtype=bool) if stopped is None
+                else stopped[first:first + self.count])
+        case, charged, time = self.cases[k], self.charged[k], self.time[:rows]
+        costs = [math.inf if lost[lane] else
+                 response_cost(charged, time, speeds[:, lane], self.costs.noise)
+                 for lane in range(self.count)]
+        penalties = np.zeros(self.candidates)
+        if self.costs.held:
+            penalties = np.array([math.inf if lost[lane] else
+                                  limit_penalty(case, time, speeds[:, lane])
+                                  for lane in range(0, self.count, self.plants)])
+        return np.array(costs).reshape(self.candidates, self.plants), penalties
 
 
 class _GroupLanes:
