@@ -8,13 +8,17 @@ extended-precision reference to 1e-6 relative (:mod:`plant_reference`): the line
 friction against an event-driven ``solve_ivp``.  For the plant core and for the plant inside
 the loop FMU.  Each set has a seed of its own, printed with any failure; the base seed is
 ``FLEXJOINT_RANGE_SEED`` (default below).  The fast tests draw a few dozen sets, the slow
-ones thousands; both print what they drew, refused and the largest error (``pytest -s``).
+ones thousands (the core's over the machine's cores, the same sets in the same order); both
+print what they drew, refused and the largest error (``pytest -s``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import multiprocessing
 import os
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -103,22 +107,40 @@ def check_refusal(problems: list[str], over: dict[str, float], label: str) -> No
 
 # --- the plant core ------------------------------------------------------------------------
 
+def linear_core_set(kind: int, index: int) -> float | None:
+    """Set ``index`` of the linear core's property: None when refused (for a parameter it
+    changed), else its largest relative error (asserted within the tolerance)."""
+    over, label = draw(kind, index, LINEAR, 9.0)
+    p = parameters({**over, "f1": 0.0, "f2": 0.0})
+    problems = validate(p)
+    if problems:
+        check_refusal(problems, over, label)
+        return None
+    e_a, tau = voltage_step(STEPS, 22.0)
+    errors = relative_errors(core_run(p, e_a, tau), linear_reference(p, e_a, tau, H), p, e_a)
+    assert np.max(errors) <= TOLERANCE, (label, over, dict(zip(STATES, errors)))
+    return float(np.max(errors))
+
+
 def linear_core_property(kind: int, count: int, name: str) -> None:
     tally = Tally(name)
-    for index in range(count):
-        over, label = draw(kind, index, LINEAR, 9.0)
-        p = parameters({**over, "f1": 0.0, "f2": 0.0})
-        problems = validate(p)
-        if problems:
-            check_refusal(problems, over, label)
-            tally.add(None)
-            continue
-        e_a, tau = voltage_step(STEPS, 22.0)
-        errors = relative_errors(core_run(p, e_a, tau), linear_reference(p, e_a, tau, H), p, e_a)
-        assert np.max(errors) <= TOLERANCE, (label, over, dict(zip(STATES, errors)))
-        tally.add(float(np.max(errors)))
+    for error in each_set(linear_core_set, kind, count):
+        tally.add(error)
     tally.report()
     assert tally.refused < tally.drawn  # the draws reach inside the range too
+
+
+def each_set(check, kind: int, count: int) -> list[float | None]:
+    """``check(kind, index)`` for the ``count`` sets, in order: in this process for a few,
+    else over the machine's cores (the sets are independent; a failing set's assertion
+    comes back as raised in it)."""
+    workers = min(2, os.cpu_count() or 1)
+    if count < 50 or workers < 2:
+        return [check(kind, index) for index in range(count)]
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        return list(pool.map(functools.partial(check, kind), range(count),
+                             chunksize=max(1, count // (8 * workers))))
 
 
 def test_linear_core_is_exact_or_refused():
@@ -131,22 +153,28 @@ def test_linear_core_is_exact_or_refused_thousands():
     linear_core_property(2, 3000, "linear core (slow)")
 
 
+def friction_core_set(decades: float, kind: int, index: int) -> float | None:
+    """Set ``index`` of the stick-slip core's property (parameters within ``decades`` of
+    their defaults): None when refused, else its largest relative error (asserted within
+    the tolerance, after at least two mode changes)."""
+    over, label = draw(kind, index, list(DEFAULTS), decades, most=4)
+    p = parameters(over)
+    problems = validate(p)
+    if problems:
+        check_refusal(problems, over, label)
+        return None
+    e_a, tau = stick_slip_inputs(p, FRICTION_STEPS)
+    reference, events = friction_reference(p, e_a, tau, H)
+    assert events >= 2, (label, over, events)  # it did stick and slip
+    errors = relative_errors(core_run(p, e_a, tau), reference, p, e_a)
+    assert np.max(errors) <= TOLERANCE, (label, over, dict(zip(STATES, errors)))
+    return float(np.max(errors))
+
+
 def friction_core_property(kind: int, count: int, name: str, decades: float) -> None:
     tally = Tally(name)
-    for index in range(count):
-        over, label = draw(kind, index, list(DEFAULTS), decades, most=4)
-        p = parameters(over)
-        problems = validate(p)
-        if problems:
-            check_refusal(problems, over, label)
-            tally.add(None)
-            continue
-        e_a, tau = stick_slip_inputs(p, FRICTION_STEPS)
-        reference, events = friction_reference(p, e_a, tau, H)
-        assert events >= 2, (label, over, events)  # it did stick and slip
-        errors = relative_errors(core_run(p, e_a, tau), reference, p, e_a)
-        assert np.max(errors) <= TOLERANCE, (label, over, dict(zip(STATES, errors)))
-        tally.add(float(np.max(errors)))
+    for error in each_set(functools.partial(friction_core_set, decades), kind, count):
+        tally.add(error)
     tally.report()
 
 
