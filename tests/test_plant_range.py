@@ -134,7 +134,7 @@ def each_set(check, kind: int, count: int) -> list[float | None]:
     """``check(kind, index)`` for the ``count`` sets, in order: in this process for a few,
     else over the machine's cores (the sets are independent; a failing set's assertion
     comes back as raised in it)."""
-    workers = min(2, os.cpu_count() or 1)
+    workers = os.cpu_count() or 1
     if count < 50 or workers < 2:
         return [check(kind, index) for index in range(count)]
     context = multiprocessing.get_context("spawn")
