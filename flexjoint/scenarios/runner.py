@@ -199,18 +199,28 @@ def run_metrics(scenario: Scenario, run: Run, rows: np.ndarray | Mapping[str, np
         :func:`flexjoint.scenarios.metrics.open_loop_metrics`; else empty.
     """
     recorded = set(rows.dtype.names) if isinstance(rows, np.ndarray) else set(rows)
+    read = metric_signals(scenario, plant)
     if scenario.metrics_output is not None and scenario.setpoint is not None:
         metrics = response_metrics(rows["time"], rows[scenario.metrics_output],
                                    scenario.setpoint.value, run.first_event(), run.noise_start())
-        signals = tuple(f"{plant}.{name}" for name in ("theta1", "theta2", "e_a"))
+        signals = read[1:]
         if plant is not None and set(signals) <= recorded:
             metrics.update(vibration_metrics(rows["time"], rows[signals[0]] - rows[signals[1]],
                                              rows[signals[2]], run.first_event()))
         return metrics
-    speeds = (f"{plant}.omega1", f"{plant}.omega2")
-    if plant is None or not set(speeds) <= recorded:
+    if plant is None or not set(read) <= recorded:
         return {}
-    return open_loop_metrics(rows["time"], rows[speeds[0]], rows[speeds[1]])
+    return open_loop_metrics(rows["time"], rows[read[0]], rows[read[1]])
+
+
+def metric_signals(scenario: Scenario, plant: str | None) -> tuple[str, ...]:
+    """The columns :func:`run_metrics` reads, where recorded: with a setpoint and a metrics
+    output, that output and ``plant``'s angles and voltage (``theta1``, ``theta2``,
+    ``e_a``); without, ``plant``'s two speeds (``omega1``, ``omega2``)."""
+    if scenario.metrics_output is not None and scenario.setpoint is not None:
+        return (scenario.metrics_output,
+                *(f"{plant}.{name}" for name in ("theta1", "theta2", "e_a")))
+    return f"{plant}.omega1", f"{plant}.omega2"
 
 
 def _plant_of(infos: Mapping[str, FmuInfo]) -> str | None:

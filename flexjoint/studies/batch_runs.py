@@ -70,9 +70,6 @@ _INPUTS = ("plant.e_a", "plant.tau_d2", "controller.omega_ref", "controller.omeg
            "controller.omega1")
 _OUTPUTS = tuple(f"plant.{name}" for name in STATE_NAMES)
 _RECORDED = (*_OUTPUTS, "plant.e_a")
-_MEASURED = tuple(f"{PLANT}.{name}" for name in ("theta1", "theta2", "e_a", "omega1", "omega2"))
-"""What the runner's metrics read besides the metrics output (see
-:func:`flexjoint.scenarios.runner.run_metrics`)."""
 
 
 @dataclass(frozen=True)
@@ -307,7 +304,7 @@ def run_lanes(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
     list of LaneResult
         In the order of ``samples``.
     """
-    from flexjoint.scenarios.runner import experiment_for, run_metrics
+    from flexjoint.scenarios.runner import experiment_for, metric_signals, run_metrics
 
     h, start = scenario.step_size, scenario.start_time
     steps = round((scenario.stop_time - start) / h)
@@ -334,7 +331,7 @@ def run_lanes(scenario: Scenario, run: Run, infos: Mapping[str, FmuInfo],
         if plants is not None:
             plants[key] = loop.plants
     kept = experiment_for(scenario, run, infos).record  # what the master records (None: all)
-    read = {scenario.metrics_output, *_MEASURED}  # what the metrics may read of it
+    read = set(metric_signals(scenario, plant))  # what the metrics read of it
     columns = [name for name in _RECORDED if (kept is None or name in kept) and name in read]
     schedules = {}
     for name in _inputs(run):

@@ -91,6 +91,7 @@ class PopulationCosts:
         self.percentile = percentile
         self.noise = noise or NoiseTerms()
         self._lanes: dict[tuple[tuple[int, ...], int], PlantLanes] = {}  # (cases, candidates)
+        self._groups = _case_groups(self.cases)
 
     def __call__(self, vectors: Iterable[np.ndarray], parents: np.ndarray | None = None
                  ) -> list[float]:
@@ -144,16 +145,15 @@ class PopulationCosts:
         return _GroupRun(self, cases, len(candidates), len(plants), known, parents).run(
             self._lanes[key], candidates)
 
-    @property
-    def _groups(self) -> list[tuple[int, ...]]:
-        """The cases run as one batch (by their number): those with the same step and the
-        same sensing, in the cases' order."""
-        groups: dict[tuple, list[int]] = {}
-        for number, case in enumerate(self.cases):
-            sensing = tuple(sorted((speed, tuple(sorted(encoder.items())))
-                                   for speed, encoder in (case.sensing or {}).items()))
-            groups.setdefault((case.h, sensing), []).append(number)
-        return [tuple(numbers) for numbers in groups.values()]
+def _case_groups(cases: Sequence[TuningCase]) -> list[tuple[int, ...]]:
+    """The cases run as one batch (by their number): those with the same step and the same
+    sensing, in the cases' order."""
+    groups: dict[tuple, list[int]] = {}
+    for number, case in enumerate(cases):
+        sensing = tuple(sorted((speed, tuple(sorted(encoder.items())))
+                               for speed, encoder in (case.sensing or {}).items()))
+        groups.setdefault((case.h, sensing), []).append(number)
+    return [tuple(numbers) for numbers in groups.values()]
 
 
 class _GroupRun:
@@ -170,7 +170,7 @@ class _GroupRun:
         self.candidates, self.plants = candidates, plants
         self.known, self.parents = known, parents
         self.inputs = _GroupLanes(cases, candidates * plants)
-        self.count = candidates * plants
+        self.count = self.inputs.count  # lanes per case
         self.charged = [dataclasses.replace(case, limits=()) if costs.held else case
                         for case in cases]
         self.time = np.arange(self.inputs.steps + 1) * cases[0].h
