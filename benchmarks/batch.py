@@ -22,7 +22,9 @@ Prints, measured in the same run:
   ``DEFAULT_CHUNK`` lanes (each the best of five runs), per controller, against the FMU
   engine's CPU time per step of a run in the Fig. 9a sweep; and Fig. 9a's run on as many
   plants, its steps with stick-slip events per lane and its CPU time with and without
-  friction.
+  friction; and the Fig. 9a sweep without friction (``f1 = f2 = 0``: no stick-slip event
+  at all) on the batch engine, its ratio against the FMU engine's sweep with friction: what
+  the batch engine would reach if its event steps cost nothing.
 
 Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]
 [--chunk N]``.
@@ -154,17 +156,22 @@ def event_share(lanes: int) -> dict[str, tuple[float, float, float]]:
     return shares
 
 
-def plan_for(name: str, samples: int, engine: str, chunk: int | None = None):
+def plan_for(name: str, samples: int, engine: str, chunk: int | None = None,
+             frictionless: bool = False):
     """A sweep of a shipped scenario over K and J2 within +-30 %, on ``engine``, the batch
     engine's samples ``chunk`` per batch (default: as the sweep shares them out, at most
-    ``DEFAULT_CHUNK``)."""
+    ``DEFAULT_CHUNK``); ``frictionless``: every sample with ``f1 = f2 = 0``."""
     [(scenario, infos)] = prepare([ROOT / "scenarios" / SCENARIOS[name]], FMU_DIR)
     variations = [parse_vary("plant.K=0.7:1.3"), parse_vary("plant.J2=0.7:1.3")]
     nominals = [nominal_value(scenario, infos, v.name) for v in variations]
     values = sample_table(variations, nominals, samples, seed=1)
+    names = [v.name for v in variations]
+    if frictionless:
+        names += ["plant.f1", "plant.f2"]
+        values = np.hstack([values, np.zeros((samples, 2))])
     if engine == "batch":
         infos = exact_start_values(infos)
-    return make_plan(scenario, infos, [v.name for v in variations], values, engine=engine,
+    return make_plan(scenario, infos, names, values, engine=engine,
                      chunk=chunk or min(DEFAULT_CHUNK, samples))
 
 
@@ -205,12 +212,13 @@ def main() -> None:
         print(f"{name:30s} " + " ".join(f"{values[lane]:11.1e}" for values in errors.values()))
     worst = max(max(values) for values in errors.values())
     print(f"worst {worst:.1e} rad/s (target <= 1e-9)\n")
-    fmu_step = {}
+    fmu_step, fmu_rates = {}, {}
     for name in SCENARIOS:
         fmu_plan = plan_for(name, args.fmu_samples, "fmu")
         fmu_rate, fmu_cpu, fmu_wall = cpu_rate(fmu_plan)
         steps = len(fmu_plan.scenario.runs) * round(fmu_plan.scenario.stop_time / H)
         fmu_step[name] = 1e6 / (fmu_rate * steps)  # CPU microseconds per step of a run
+        fmu_rates[name] = fmu_rate
         batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch",
                                                               chunk))
         print(f"{name}, one worker each: FMU engine {fmu_rate:6.2f} samples per CPU second "
@@ -232,6 +240,12 @@ def main() -> None:
     print(f"  the FMU engine, fig9a (both runs closed loops): {fmu_step['fig9a']:.1f} per step; "
           f"an event-free batch of both controllers {fmu_step['fig9a'] / per_lane:.0f} times "
           "faster, the most the batch engine can be")
+    free_rate, free_cpu, _ = cpu_rate(plan_for("fig9a", args.samples, "batch", chunk,
+                                               frictionless=True))
+    print(f"  fig9a without friction (no events), batch engine: {free_rate:6.1f} samples per "
+          f"CPU second ({args.samples} in {free_cpu:.1f} s): ratio "
+          f"{free_rate / fmu_rates['fig9a']:5.1f} against the FMU engine's sweep with friction, "
+          "the most the batch engine reaches were its event steps free")
     if args.study:
         plan = plan_for("fig9a", args.study, "batch", args.chunk)
         _, seconds = rate(plan, 0)
