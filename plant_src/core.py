@@ -63,6 +63,7 @@ _SCAN_POINTS = 8  # sub-samples used to find the first mode change inside a step
 _MAX_PIECES = 1_000_000  # most pieces of one step (see PlantIntegrator.max_step)
 _BISECTIONS = 60  # most root-finding iterations per event
 _ROOT_TOL = 1e-15  # s: width of the bracket around an event time
+_NUDGES = 2  # most estimates per bracket moved just inside an end the secant rounds onto
 _SAME_STEP = 1e-12  # step sizes this close (relative) share one cached discretisation
 _SERIES_TERMS = 44  # terms of the guards' Taylor series over half a scan interval
 _SERIES_REACH = 6.0  # largest ||A||_1 times the interval it serves: the last term's bound
@@ -177,20 +178,31 @@ def steady_state_voltage(params: Mapping[str, float] | None, omega: float,
     return p["R"] * current + p["Ke"] * p["i_m"] * omega
 
 
-def illinois_estimate(lo: float, hi: float, g_lo: float, g_hi: float) -> float:
+def illinois_estimate(lo: float, hi: float, g_lo: float, g_hi: float,
+                      may_nudge: bool = True) -> tuple[float, bool]:
     """The next estimate of a guard crossing in ``[lo, hi]`` (guard values ``g_lo``,
-    ``g_hi`` at the ends): the secant's root, kept half of ``_ROOT_TOL`` inside the bracket,
-    the midpoint where the secant has none inside it (equal or non-finite guard values)."""
+    ``g_hi`` at the ends), and whether it is a nudge.
+
+    The secant's root, kept half of ``_ROOT_TOL`` inside the bracket.  A secant root that
+    rounds onto an end (the end's guard within rounding of zero: the end sits at the
+    crossing) is a nudge, with ``may_nudge``: half of ``_ROOT_TOL`` inside that end, which
+    closes the bracket.  Otherwise, and where the secant has no root (equal or non-finite
+    guard values), the midpoint.
+    """
     width = hi - lo
     margin = 0.5 * _ROOT_TOL
-    c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else lo + 0.5 * width
-    if not lo < c < hi:
-        c = lo + 0.5 * width
-    elif c < lo + margin:
-        c = lo + margin
-    elif c > hi - margin:
-        c = hi - margin
-    return c
+    c = hi - g_hi * width / (g_hi - g_lo) if g_hi != g_lo else math.nan
+    if lo < c < hi:
+        if c < lo + margin:
+            c = lo + margin
+        elif c > hi - margin:
+            c = hi - margin
+        return c, False
+    if may_nudge and c <= lo:
+        return lo + margin, True
+    if may_nudge and c >= hi:
+        return hi - margin, True
+    return lo + 0.5 * width, False
 
 
 def active_guard(g_hi: list[float]) -> int:
@@ -627,21 +639,25 @@ class PlantIntegrator:
         slow), until the bracket is below ``_ROOT_TOL`` seconds; an estimate at which either
         guard has crossed is the new ``hi``.  The estimate is kept half the tolerance inside
         the bracket: once one end sits at the crossing, the next estimate lands just across
-        it and closes the bracket.  An estimate outside the bracket (equal or non-finite
-        guard values) falls back to the midpoint.  ``x_lo`` and ``x_hi`` are the scan's
-        states at the ends (the guards there, and the scan's verdict at ``hi``, are the
+        it and closes the bracket.  A secant root that rounds onto an end (whose guard is
+        then zero to rounding) is put there too, a nudge; at most ``_NUDGES`` per bracket,
+        since a guard that touches zero without crossing would have the nudges crawl.  An
+        estimate outside the bracket otherwise (equal or non-finite guard values, no nudge
+        left) falls back to the midpoint.  ``x_lo`` and ``x_hi`` are the scan's states at
+        the ends (the guards there, and the scan's verdict at ``hi``, are the
         scan's); the guards at the estimates come from the exact solution's Taylor series
         (:func:`guard_series`) about the nearer end (at most ``span``, half the bracket,
         away) where the mode's series serves that span, else from the exact solution.
         """
         g_lo, g_hi = self._joint_guards(x_lo)[0], self._joint_guards(x_hi)[0]
         coefficients = self._series_at(x_lo, x_hi, span)
-        ends, side = (lo, hi), 0
+        ends, side, nudges = (lo, hi), 0, _NUDGES
         for _ in range(_BISECTIONS):
             if hi - lo <= _ROOT_TOL:
                 break
             active = active_guard(g_hi)
-            c = illinois_estimate(lo, hi, g_lo[active], g_hi[active])
+            c, nudged = illinois_estimate(lo, hi, g_lo[active], g_hi[active], nudges > 0)
+            nudges -= nudged
             if coefficients is None:
                 g, crossed = self._joint_guards(self._propagate(c))
             else:

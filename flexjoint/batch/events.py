@@ -631,28 +631,23 @@ def _bisect_many(estimates: _Estimates, lo: np.ndarray, hi: np.ndarray, g_lo: np
     count = len(lo)
     ends, states = np.empty(count), np.empty((count, 5))
     side = np.zeros(count)
+    nudges = np.full(count, core._NUDGES)
     open_ = np.arange(count)
-    margin = 0.5 * core._ROOT_TOL
     for _ in range(core._BISECTIONS):
         width = hi - lo
         closed = width <= core._ROOT_TOL
         if closed.any():
             ends[open_[closed]], states[open_[closed]] = hi[closed], x_hi[closed]
             keep = ~closed
-            open_, lo, hi, g_lo, g_hi, side, x_hi, width = (
-                a[keep] for a in (open_, lo, hi, g_lo, g_hi, side, x_hi, width))
+            open_, lo, hi, g_lo, g_hi, side, nudges, x_hi, width = (
+                a[keep] for a in (open_, lo, hi, g_lo, g_hi, side, nudges, x_hi, width))
             if not open_.size:
                 return ends, states
         brackets = np.arange(len(open_))
         active = np.where(g_hi[:, 0] <= g_hi[:, 1], 0, 1)  # the core's active_guard
-        follow_lo, follow_hi = g_lo[brackets, active], g_hi[brackets, active]
-        with np.errstate(divide="ignore", invalid="ignore"):  # equal guards: inf or NaN,
-            secant = hi - follow_hi * width / (follow_hi - follow_lo)  # outside, as the core
-        middle = lo + 0.5 * width  # takes the midpoint for either
-        c = np.where((lo < secant) & (secant < hi), secant, middle)
-        # kept within lo + margin, hi - margin (the midpoint lies between them; c is a
-        # number there, so maximum and minimum are the core's comparisons)
-        c = np.minimum(np.maximum(c, lo + margin), hi - margin)
+        c, nudged = _estimates(lo, hi, width, g_lo[brackets, active],
+                               g_hi[brackets, active], nudges > 0)
+        nudges -= nudged
         crossed, g, x = estimates.at(open_, c)
         # a crossed estimate is the new hi (lo's active guard halved if lo stayed twice),
         # any other the new lo (likewise hi's)
@@ -671,6 +666,24 @@ def _bisect_many(estimates: _Estimates, lo: np.ndarray, hi: np.ndarray, g_lo: np
     return ends, states
 
 
+def _estimates(lo: np.ndarray, hi: np.ndarray, width: np.ndarray, follow_lo: np.ndarray,
+               follow_hi: np.ndarray, may_nudge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`flexjoint.fmu.plant.core.illinois_estimate` of each bracket, its comparisons in
+    its order: the estimates, and which are nudges."""
+    margin = 0.5 * core._ROOT_TOL
+    with np.errstate(divide="ignore", invalid="ignore"):
+        secant = hi - follow_hi * width / (follow_hi - follow_lo)
+    secant[follow_hi == follow_lo] = np.nan  # the core's: no root
+    inside = (lo < secant) & (secant < hi)
+    low, high = lo + margin, hi - margin
+    nudge_low = ~inside & may_nudge & (secant <= lo)
+    nudge_high = ~inside & may_nudge & ~nudge_low & (secant >= hi)
+    c = np.select([inside & (secant < low), inside & (secant > high), inside,
+                   nudge_low, nudge_high],
+                  [low, high, secant, low, high], lo + 0.5 * width)
+    return c, nudge_low | nudge_high
+
+
 def _bisect_few(estimates: _Estimates, lo: list[float], hi: list[float],
                 g_lo: list[list[float]], g_hi: list[list[float]], x_hi: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -680,14 +693,19 @@ def _bisect_few(estimates: _Estimates, lo: list[float], hi: list[float],
     count = len(lo)
     states = x_hi.copy()
     side = [0] * count
+    nudges = [core._NUDGES] * count
     open_ = list(range(count))
     for _ in range(core._BISECTIONS):
         open_ = [k for k in open_ if hi[k] - lo[k] > core._ROOT_TOL]
         if not open_:
             break
         active = [core.active_guard(g_hi[k]) for k in open_]
-        c = [core.illinois_estimate(lo[k], hi[k], g_lo[k][a], g_hi[k][a])
-             for k, a in zip(open_, active)]
+        c = []
+        for k, a in zip(open_, active):
+            estimate, nudged = core.illinois_estimate(lo[k], hi[k], g_lo[k][a], g_hi[k][a],
+                                                      nudges[k] > 0)
+            nudges[k] -= nudged
+            c.append(estimate)
         crossed, g, x = estimates.at(np.array(open_), np.array(c))
         for position, (k, c_k, a, hit, values) in enumerate(zip(open_, c, active,
                                                                 crossed.tolist(), g.tolist())):
