@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from flexjoint.fmu.plant import core
 from flexjoint.fmu.plant.core import PlantIntegrator, build_model, steady_state_voltage
 from flexjoint.fmu.plant.expm import expm
 from flexjoint.fmu.plant.parameters import DEFAULTS, validate
@@ -111,6 +112,52 @@ def test_a_sliding_joint_that_stops_sticks_without_chatter():
         assert stopped.size, f"joint {j + 1} never stopped"
         assert np.all(speeds[stopped[0] :, j] == 0.0), f"joint {j + 1} chatters after stopping"
     assert plant.modes == [0, 0]
+
+
+def test_a_secant_root_on_an_end_of_the_bracket_is_nudged_inside_it():
+    """The root finding's estimate when the end ``lo`` sits at the crossing (its guard zero to
+    rounding, so the secant's root rounds onto ``lo``): half the tolerance inside ``lo``,
+    which closes the bracket; without a nudge left, the midpoint; equal guards, the
+    midpoint; a secant root inside, kept."""
+    lo, hi = 0.003177980309050704, 0.0031779803090628265
+    margin = 0.5 * core._ROOT_TOL
+    assert core.illinois_estimate(lo, hi, 8.9e-16, -1.2e-10) == (lo + margin, True)
+    assert core.illinois_estimate(lo, hi, 1.2e-10, -8.9e-16) == (hi - margin, True)
+    assert core.illinois_estimate(lo, hi, 8.9e-16, -1.2e-10, False) == (lo + 0.5 * (hi - lo),
+                                                                         False)
+    assert core.illinois_estimate(lo, hi, -1e-3, -1e-3) == (lo + 0.5 * (hi - lo), False)
+    c, nudged = core.illinois_estimate(0.0, 1e-3, 1.0, -3.0)
+    assert (c, nudged) == (1e-3 - (-3.0) * 1e-3 / (-3.0 - 1.0), False)
+
+
+def test_every_event_of_a_chattering_loop_is_located_in_a_dozen_iterations(monkeypatch):
+    """A PID whose command chatters between the limits (joint I stops and reverses almost
+    every step): every bracket closes to the tolerance within 12 estimates (the midpoint's
+    halving from a scan interval would take about 40)."""
+    from flexjoint.fmu.loop.closed_loop import ClosedLoop
+    from flexjoint.studies.tuning import simulate_loop
+
+    counts, estimates = [], [0]
+    estimate, bisect = core.illinois_estimate, PlantIntegrator._bisect
+
+    def counted_estimate(*args):
+        estimates[0] += 1
+        return estimate(*args)
+
+    def counted_bisect(self, lo, hi, *rest):
+        estimates[0] = 0
+        end = bisect(self, lo, hi, *rest)
+        counts.append(estimates[0])
+        return end
+
+    monkeypatch.setattr(core, "illinois_estimate", counted_estimate)
+    monkeypatch.setattr(PlantIntegrator, "_bisect", counted_bisect)
+    chatter = {"u_max": 24.0, "Kp0": 3.396, "Ki0": 4.576, "Kd0": 0.131, "k_sync": 4.121,
+               "tau_de": 0.001}
+    simulate_loop(ClosedLoop("PID", chatter, {}), np.radians(2000.0), 3.0, 0.005,
+                  ((2.0, -1e-3),), None)
+    assert len(counts) > 100
+    assert max(counts) <= 12
 
 
 def test_linear_without_friction_matches_its_own_matrix_exponential():
