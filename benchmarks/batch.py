@@ -12,7 +12,9 @@ Prints, measured in the same run:
   ``--fmu-samples`` samples (its time per sample does not depend on their number), the batch
   engine on ``--samples`` (default 1,000), in CPU seconds (``time.process_time``: a shared
   machine's load changes the wall time of each by a factor of several, not its CPU time)
-  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50).  The
+  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50), in
+  ``--rounds`` rounds (default 3) of one engine's sweep after the other's, each round's
+  ratio and their median (the machine's load moves a sweep's rate by up to a third).  The
   batch engine runs ``--chunk`` samples per batch, by default what ``flexjoint sweep
   --workers 1`` runs (the samples, at most ``DEFAULT_CHUNK``);
 * the wall time of a sweep of Fig. 9a over 10,000 plants on the batch engine with the
@@ -23,17 +25,18 @@ Prints, measured in the same run:
   engine's CPU time per step of a run in the Fig. 9a sweep; and Fig. 9a's run on as many
   plants, its steps with stick-slip events per lane and its CPU time with and without
   friction; and the Fig. 9a sweep without friction (``f1 = f2 = 0``: no stick-slip event
-  at all) on the batch engine, its ratio against the FMU engine's sweep with friction: what
-  the batch engine would reach if its event steps cost nothing.
+  at all) on the batch engine, in each round, its ratio against the FMU engine's sweep with
+  friction: what the batch engine would reach if its event steps cost nothing.
 
 Run: ``python benchmarks/batch.py [--samples 1000] [--fmu-samples 40] [--study 10000]
-[--chunk N]``.
+[--rounds 3] [--chunk N]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -191,6 +194,40 @@ def cpu_rate(plan) -> tuple[float, float, float]:
     return plan.count / cpu, cpu, time.perf_counter() - wall
 
 
+def engine_ratios(args: argparse.Namespace, chunk: int
+                  ) -> tuple[dict[str, float], list[float]]:
+    """Print each scenario's samples per CPU second of both engines, ``args.rounds`` rounds
+    of one FMU sweep and one batch sweep after the other (the machine's load moves either
+    by a third between runs), the ratio of each round and their median; return the FMU
+    engine's CPU microseconds per step of a run (its median rate) and, by round, the ratio
+    of Fig. 9a's batch sweep without friction to the FMU engine's with it."""
+    fmu_step, free_ratios = {}, []
+    for name in SCENARIOS:
+        fmu_plan = plan_for(name, args.fmu_samples, "fmu")
+        plans = [plan_for(name, args.samples, "batch", chunk)]
+        if name == "fig9a":
+            plans.append(plan_for(name, args.samples, "batch", chunk, frictionless=True))
+        fmu_rates, batch_rates, ratios = [], [], []
+        for _ in range(args.rounds):
+            fmu_rates.append(cpu_rate(fmu_plan)[0])
+            rates = [cpu_rate(plan)[0] for plan in plans]
+            batch_rates.append(rates[0])
+            ratios.append(rates[0] / fmu_rates[-1])
+            if len(rates) > 1:
+                free_ratios.append(rates[1] / fmu_rates[-1])
+        steps = len(fmu_plan.scenario.runs) * round(fmu_plan.scenario.stop_time / H)
+        fmu_step[name] = 1e6 / (statistics.median(fmu_rates) * steps)
+        print(f"{name}, one worker each, samples per CPU second by round: FMU engine "
+              f"{_listed(fmu_rates, 2)} ({args.fmu_samples} samples), batch engine "
+              f"{_listed(batch_rates)} ({args.samples}, {chunk} per batch): ratio "
+              f"{_listed(ratios)}, median {statistics.median(ratios):.1f} (target >= 50)")
+    return fmu_step, free_ratios
+
+
+def _listed(values: list[float], digits: int = 1) -> str:
+    return ", ".join(f"{v:.{digits}f}" for v in values)
+
+
 def main() -> None:
     """Measure and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -200,6 +237,9 @@ def main() -> None:
                         help="samples of the FMU engine's sweeps (default 40)")
     parser.add_argument("--study", type=int, default=10000,
                         help="plants of the Fig. 9a study (default 10000; 0: skip it)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="rounds of the two engines' sweeps, one after the other "
+                             "(default 3)")
     parser.add_argument("--chunk", type=int, default=None,
                         help="batch engine: samples per batch (default: as flexjoint sweep "
                              f"shares them out, at most {DEFAULT_CHUNK})")
@@ -212,20 +252,7 @@ def main() -> None:
         print(f"{name:30s} " + " ".join(f"{values[lane]:11.1e}" for values in errors.values()))
     worst = max(max(values) for values in errors.values())
     print(f"worst {worst:.1e} rad/s (target <= 1e-9)\n")
-    fmu_step, fmu_rates = {}, {}
-    for name in SCENARIOS:
-        fmu_plan = plan_for(name, args.fmu_samples, "fmu")
-        fmu_rate, fmu_cpu, fmu_wall = cpu_rate(fmu_plan)
-        steps = len(fmu_plan.scenario.runs) * round(fmu_plan.scenario.stop_time / H)
-        fmu_step[name] = 1e6 / (fmu_rate * steps)  # CPU microseconds per step of a run
-        fmu_rates[name] = fmu_rate
-        batch_rate, batch_cpu, batch_wall = cpu_rate(plan_for(name, args.samples, "batch",
-                                                              chunk))
-        print(f"{name}, one worker each: FMU engine {fmu_rate:6.2f} samples per CPU second "
-              f"({args.fmu_samples} in {fmu_cpu:.1f} s CPU, {fmu_wall:.1f} s wall), batch "
-              f"engine {batch_rate:6.1f} ({args.samples} in {batch_cpu:.1f} s CPU, "
-              f"{batch_wall:.1f} s wall, {chunk} per batch): ratio "
-              f"{batch_rate / fmu_rate:5.1f} (target >= 50)")
+    fmu_step, free_ratios = engine_ratios(args, chunk)
     lanes = DEFAULT_CHUNK
     costs = event_free_costs(lanes)
     print("\nwithout stick-slip events (no friction), CPU microseconds per step:")
@@ -240,12 +267,10 @@ def main() -> None:
     print(f"  the FMU engine, fig9a (both runs closed loops): {fmu_step['fig9a']:.1f} per step; "
           f"an event-free batch of both controllers {fmu_step['fig9a'] / per_lane:.0f} times "
           "faster, the most the batch engine can be")
-    free_rate, free_cpu, _ = cpu_rate(plan_for("fig9a", args.samples, "batch", chunk,
-                                               frictionless=True))
-    print(f"  fig9a without friction (no events), batch engine: {free_rate:6.1f} samples per "
-          f"CPU second ({args.samples} in {free_cpu:.1f} s): ratio "
-          f"{free_rate / fmu_rates['fig9a']:5.1f} against the FMU engine's sweep with friction, "
-          "the most the batch engine reaches were its event steps free")
+    print(f"  the Fig. 9a sweep without friction (no events) on the batch engine against the FMU "
+          f"engine's sweep with friction, by round: {_listed(free_ratios)}, median "
+          f"{statistics.median(free_ratios):.1f}: the most the batch engine reaches were its "
+          "event steps free")
     if args.study:
         plan = plan_for("fig9a", args.study, "batch", args.chunk)
         _, seconds = rate(plan, 0)
