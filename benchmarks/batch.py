@@ -264,13 +264,12 @@ def main() -> None:
         print(f"  {controller:8s} Fig. 9a's run on {lanes} plants: {events:.1f} steps with "
               f"events per lane, {with_events:.2f} s CPU, {without:.2f} s without friction: "
               f"the events {100 * (1 - without / with_events):.0f} % of it")
-    print(f"  the FMU engine, fig9a (both runs closed loops): {fmu_step['fig9a']:.1f} per step; "
-          f"an event-free batch of both controllers {fmu_step['fig9a'] / per_lane:.0f} times "
-          "faster, the most the batch engine can be")
-    print(f"  the Fig. 9a sweep without friction (no events) on the batch engine against the FMU "
-          f"engine's sweep with friction, by round: {_listed(free_ratios)}, median "
-          f"{statistics.median(free_ratios):.1f}: the most the batch engine reaches were its "
-          "event steps free")
+    print(f"  the FMU engine on fig9a (two closed-loop runs per sample): "
+          f"{fmu_step['fig9a']:.1f} per step of a run; a lane-step of the event-free batch "
+          f"(both controllers' mean) is {fmu_step['fig9a'] / per_lane:.0f} times cheaper")
+    print(f"  bound: the Fig. 9a sweep without friction (no events) on the batch engine, "
+          f"against the FMU engine's sweep with friction, by round: {_listed(free_ratios)}, "
+          f"median {statistics.median(free_ratios):.1f} (the ratio if events cost nothing)")
     if args.study:
         plan = plan_for("fig9a", args.study, "batch", args.chunk)
         _, seconds = rate(plan, 0)
