@@ -265,7 +265,7 @@ def main() -> None:
               f"events per lane, {with_events:.2f} s CPU, {without:.2f} s without friction: "
               f"the events {100 * (1 - without / with_events):.0f} % of it")
     print(f"  the FMU engine on fig9a (two closed-loop runs per sample): "
-          f"{fmu_step['fig9a']:.1f} per step of a run; a lane-step of the event-free batch "
+          f"{fmu_step['fig9a']:.1f} us per step of a run; a lane-step of the event-free batch "
           f"(both controllers' mean) is {fmu_step['fig9a'] / per_lane:.0f} times cheaper")
     print(f"  bound: the Fig. 9a sweep without friction (no events) on the batch engine, "
           f"against the FMU engine's sweep with friction, by round: {_listed(free_ratios)}, "
