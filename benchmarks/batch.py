@@ -14,7 +14,7 @@ Prints, measured in the same run:
   machine's load changes the wall time of each by a factor of several, not its CPU time)
   and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50), in
   ``--rounds`` rounds (default 3) of one engine's sweep after the other's, each round's
-  ratio and their median (the machine's load moves a sweep's rate by up to a third).  The
+  ratio and their median (the machine's load moves a sweep's rate by up to a half).  The
   batch engine runs ``--chunk`` samples per batch, by default what ``flexjoint sweep
   --workers 1`` runs (the samples, at most ``DEFAULT_CHUNK``);
 * the wall time of a sweep of Fig. 9a over 10,000 plants on the batch engine with the
@@ -198,7 +198,7 @@ def engine_ratios(args: argparse.Namespace, chunk: int
                   ) -> tuple[dict[str, float], list[float]]:
     """Print each scenario's samples per CPU second of both engines, ``args.rounds`` rounds
     of one FMU sweep and one batch sweep after the other (the machine's load moves either
-    by a third between runs), the ratio of each round and their median; return the FMU
+    by up to a half between runs), the ratio of each round and their median; return the FMU
     engine's CPU microseconds per step of a run (its median rate) and, by round, the ratio
     of Fig. 9a's batch sweep without friction to the FMU engine's with it."""
     fmu_step, free_ratios = {}, []
