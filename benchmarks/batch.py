@@ -11,8 +11,8 @@ Prints, measured in the same run:
   K and J2 within +-30 %, each engine on one worker (this process): the FMU engine on
   ``--fmu-samples`` samples (its time per sample does not depend on their number), the batch
   engine on ``--samples`` (default 1,000), in CPU seconds (``time.process_time``: a shared
-  machine's load changes the wall time of each by a factor of several, not its CPU time)
-  and in wall seconds; and the ratio of the two engines' CPU rates (target >= 50), in
+  machine's load changes the wall time of each by a factor of several, not its CPU time);
+  and the ratio of the two engines' CPU rates (target >= 50), in
   ``--rounds`` rounds (default 3) of one engine's sweep after the other's, each round's
   ratio and their median (the machine's load moves a sweep's rate by up to a half).  The
   batch engine runs ``--chunk`` samples per batch, by default what ``flexjoint sweep
@@ -186,12 +186,11 @@ def rate(plan, workers: int) -> tuple[float, float]:
     return plan.count / seconds, seconds
 
 
-def cpu_rate(plan) -> tuple[float, float, float]:
-    """Samples per CPU second, CPU seconds and wall seconds of the sweep in this process."""
-    wall, cpu = time.perf_counter(), time.process_time()
+def cpu_rate(plan) -> float:
+    """Samples per CPU second of the sweep in this process."""
+    cpu = time.process_time()
     run_in_process(plan)
-    cpu = time.process_time() - cpu
-    return plan.count / cpu, cpu, time.perf_counter() - wall
+    return plan.count / (time.process_time() - cpu)
 
 
 def engine_ratios(args: argparse.Namespace, chunk: int
@@ -209,8 +208,8 @@ def engine_ratios(args: argparse.Namespace, chunk: int
             plans.append(plan_for(name, args.samples, "batch", chunk, frictionless=True))
         fmu_rates, batch_rates, ratios = [], [], []
         for _ in range(args.rounds):
-            fmu_rates.append(cpu_rate(fmu_plan)[0])
-            rates = [cpu_rate(plan)[0] for plan in plans]
+            fmu_rates.append(cpu_rate(fmu_plan))
+            rates = [cpu_rate(plan) for plan in plans]
             batch_rates.append(rates[0])
             ratios.append(rates[0] / fmu_rates[-1])
             if len(rates) > 1:
